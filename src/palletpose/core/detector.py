@@ -52,6 +52,7 @@ F64 = NDArray[np.float64]
 _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face plus margin
 _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
+_ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
@@ -151,6 +152,22 @@ class PalletDetector:
             in_cluster: list[Detection] = []
             for plane in planes:
                 members = idx_keep[plane.inliers]
+                if in_cluster:
+                    # Weaker planes of a cluster are mostly a detected pallet's own block
+                    # sides and inner rows; examining them again costs a full face.
+                    share = self._share_on_detected(lf, cent[members], in_cluster)
+                    if share >= _ON_DETECTED_SHARE:
+                        rejected.append(
+                            Rejection(
+                                "face_ransac",
+                                "plane lies on a pallet already detected (share of its voxels)",
+                                share,
+                                _ON_DETECTED_SHARE,
+                                cl.index,
+                                center,
+                            )
+                        )
+                        continue
                 ref = float(np.median(refs[members]))
                 dets, rejs = self._examine_plane(
                     cache, lf, vp_level, plane, cent[members], ref, cl.index, timer, prep.forward
@@ -166,6 +183,23 @@ class PalletDetector:
         detections = _suppress_overlapping(detections)
         detections = detections[: cfg.max_detections]
         return self._result(detections, rejected, floor, timer, t_start, len(clusters), warnings)
+
+    def _share_on_detected(
+        self, lf: LevelFrame, cent_level: NDArray[np.float32], dets: list[Detection]
+    ) -> float:
+        """Share of the voxels that lie in the body of one of ``dets`` (pallet frame box)."""
+        pts = lf.from_level(cent_level.astype(np.float64))
+        on = np.zeros(len(pts), dtype=bool)
+        for d in dets:
+            T_pc = np.linalg.inv(d.T_camera_pallet)
+            p = pts @ T_pc[:3, :3].T + T_pc[:3, 3]
+            on |= (
+                (p[:, 0] > -0.05)
+                & (p[:, 0] < self._depth_of(d) + 0.05)
+                & (np.abs(p[:, 1]) < d.face_width_m / 2 + 0.05)
+                & (np.abs(p[:, 2]) < 0.2)  # the origin is mid height of the face
+            )
+        return float(on.mean()) if len(on) else 0.0
 
     # ------------------------------------------------------------------ stages per face
     def _examine_plane(

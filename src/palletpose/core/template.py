@@ -446,37 +446,33 @@ class _Rects:
 
 
 def _rects_of(X: F64) -> _Rects:
-    """Decompose a piecewise-constant map into rectangles: row runs merged down the rows."""
-    runs: list[list[float]] = []  # r0, r1, c0, c1, val
-    open_runs: dict[tuple[int, int, float], int] = {}
-    for r in range(X.shape[0]):
-        row = X[r]
-        cur: dict[tuple[int, int, float], int] = {}
-        c = 0
-        n = len(row)
-        while c < n:
-            v = float(row[c])
-            e = c + 1
-            while e < n and row[e] == row[c]:
-                e += 1
-            if v != 0.0:
-                key = (c, e, v)
-                if key in open_runs:
-                    i = open_runs[key]
-                    runs[i][1] = r + 1
-                else:
-                    runs.append([r, r + 1, c, e, v])
-                    i = len(runs) - 1
-                cur[key] = i
-            c = e
-        open_runs = cur
-    arr = np.array(runs, dtype=np.float64).reshape(-1, 5)
+    """Decompose a piecewise-constant map into rectangles: bands of identical rows, each
+    split into runs of equal value (zero runs dropped)."""
+    nr, nc = X.shape
+    if nr == 0 or nc == 0:
+        z = np.zeros(0, dtype=np.intp)
+        return _Rects(z, z, z, z, np.zeros(0))
+    new_band = np.ones(nr, dtype=bool)
+    new_band[1:] = np.any(X[1:] != X[:-1], axis=1)
+    starts = np.flatnonzero(new_band)
+    ends = np.append(starts[1:], nr)
+    B = X[starts]
+    change = np.ones(B.shape, dtype=bool)
+    change[:, 1:] = B[:, 1:] != B[:, :-1]
+    bi, c0 = np.nonzero(change)  # row-major: runs of a band in order
+    c1 = np.empty_like(c0)
+    c1[:-1] = c0[1:]
+    last = np.ones(len(bi), dtype=bool)
+    last[:-1] = bi[1:] != bi[:-1]
+    c1[last] = nc
+    val = B[bi, c0]
+    keep = val != 0
     return _Rects(
-        arr[:, 0].astype(np.intp),
-        arr[:, 1].astype(np.intp),
-        arr[:, 2].astype(np.intp),
-        arr[:, 3].astype(np.intp),
-        arr[:, 4],
+        starts[bi[keep]].astype(np.intp),
+        ends[bi[keep]].astype(np.intp),
+        c0[keep].astype(np.intp),
+        c1[keep].astype(np.intp),
+        val[keep].astype(np.float64),
     )
 
 
@@ -502,26 +498,20 @@ def _kernel(T: F64, w: F64) -> _Kernel:
 
 
 class _BandSums:
-    """Column profiles of an integral image over row bands, computed once per band."""
+    """An integral image, summed over rectangles at every horizontal shift."""
 
     def __init__(self, integral: F64) -> None:
         self.integral = integral
-        self.cache: dict[tuple[int, int], F64] = {}
-
-    def band(self, r0: int, r1: int) -> F64:
-        key = (r0, r1)
-        prof = self.cache.get(key)
-        if prof is None:
-            prof = self.cache[key] = self.integral[r1] - self.integral[r0]
-        return prof
 
     def sums(self, rs: _Rects, nk: int) -> F64:
         """Σ val · (sum of the map over each rectangle shifted right by k), for k < nk."""
-        out = np.zeros(nk)
-        for r0, r1, c0, c1, v in zip(rs.r0, rs.r1, rs.c0, rs.c1, rs.val, strict=True):
-            prof = self.band(int(r0), int(r1))
-            out += v * (prof[c1 : c1 + nk] - prof[c0 : c0 + nk])
-        return out
+        if len(rs.val) == 0:
+            return np.zeros(nk)
+        prof = self.integral[rs.r1] - self.integral[rs.r0]  # column profiles, one per rect
+        # Windows of nk columns starting at each rectangle's edges: contiguous row copies.
+        win = np.lib.stride_tricks.sliding_window_view(prof, nk, axis=1)
+        rows = np.arange(len(rs.val))
+        return rs.val @ (win[rows, rs.c1] - win[rows, rs.c0])
 
 
 def _integral(M: F64) -> F64:
