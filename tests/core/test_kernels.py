@@ -51,3 +51,34 @@ def test_msac_costs_match_numpy():
     dist = np.abs(pts @ n.T + off)
     assert np.allclose(cost, np.minimum(dist**2, thr[:, None] ** 2).sum(axis=0))
     assert np.array_equal(count, (dist <= thr[:, None]).sum(axis=0))
+
+
+def test_refine_floor_matches_numpy(monkeypatch):
+    from palletpose.core import floor as F
+
+    rng = np.random.default_rng(3)
+    # A tilted floor with range-dependent noise, and a tenth of the points on a low board.
+    xy = rng.uniform([-2, 0.5], [2, 5], size=(3000, 2))
+    z_true = 0.02 * xy[:, 0] - 0.01 * xy[:, 1]
+    pts = np.column_stack([xy, z_true + rng.normal(0, 0.002, 3000) * (1 + xy[:, 1] ** 2 / 4)])
+    pts[:300, 2] += 0.03
+    vp = np.array([0.0, 0.0, 1.2])
+    r = np.linalg.norm(pts - vp, axis=1)
+    order = np.argsort(r, kind="stable")
+    pts, r = np.ascontiguousarray(pts[order]), np.ascontiguousarray(r[order])
+    thr = 0.02 + 0.01 * r**2
+    up = np.array([0.0, 0.0, 1.0])
+    n0 = np.array([0.0, 0.0, 1.0])
+    a = F._refine_floor(pts, r, thr, n0, 0.0, up)
+    monkeypatch.setattr(K, "HAVE_NUMBA", False)
+    b = F._refine_floor(pts, r, thr, n0, 0.0, up)
+    assert np.allclose(a[0], b[0], atol=1e-9) and abs(a[1] - b[1]) < 1e-9
+    assert np.array_equal(a[2], b[2])
+    assert abs(a[3].c0 - b[3].c0) < 1e-9 and abs(a[3].c2 - b[3].c2) < 1e-9
+    # and the refit finds the true plane, not the board
+    assert (
+        np.degrees(
+            np.arccos(a[0] @ np.array([-0.02, 0.01, 1.0]) / np.linalg.norm([-0.02, 0.01, 1]))
+        )
+        < 0.05
+    )

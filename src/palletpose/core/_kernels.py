@@ -12,7 +12,14 @@ import os
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "band_select", "gather_crossings", "msac_costs", "sanitize_depth"]
+__all__ = [
+    "HAVE_NUMBA",
+    "band_select",
+    "gather_crossings",
+    "msac_costs",
+    "refine_floor",
+    "sanitize_depth",
+]
 
 HAVE_NUMBA = False
 if os.environ.get("PALLETPOSE_NO_NUMBA", "") not in ("1", "true", "yes"):
@@ -162,5 +169,100 @@ if HAVE_NUMBA:
                 n += 1
         return s_out[:n], h_out[:n], d_out[:n], g_out[:n], lv_out[:n], miss[:n]
 
+    @njit
+    def _floor_lsq(pts, mask, w, up):  # pragma: no cover - compiled
+        sw = 0.0
+        c = np.zeros(3)
+        for i in range(pts.shape[0]):
+            if mask[i]:
+                sw += w[i]
+                for j in range(3):
+                    c[j] += w[i] * pts[i, j]
+        c /= sw
+        C = np.zeros((3, 3))
+        for i in range(pts.shape[0]):
+            if mask[i]:
+                d0, d1, d2 = pts[i, 0] - c[0], pts[i, 1] - c[1], pts[i, 2] - c[2]
+                wi = w[i]
+                C[0, 0] += wi * d0 * d0
+                C[0, 1] += wi * d0 * d1
+                C[0, 2] += wi * d0 * d2
+                C[1, 1] += wi * d1 * d1
+                C[1, 2] += wi * d1 * d2
+                C[2, 2] += wi * d2 * d2
+        C[1, 0] = C[0, 1]
+        C[2, 0] = C[0, 2]
+        C[2, 1] = C[1, 2]
+        _, vecs = np.linalg.eigh(C)
+        n = vecs[:, 0].copy()
+        if n[0] * up[0] + n[1] * up[1] + n[2] * up[2] < 0:
+            n = -n
+        return n, -(n[0] * c[0] + n[1] * c[1] + n[2] * c[2])
+
+    @njit
+    def _floor_noise(res, rng, mask):  # pragma: no cover - compiled
+        m = 0
+        for i in range(len(mask)):
+            if mask[i]:
+                m += 1
+        r = np.empty(m)
+        z = np.empty(m)
+        j = 0
+        for i in range(len(mask)):
+            if mask[i]:
+                r[j] = res[i]
+                z[j] = rng[i]
+                j += 1
+        if m < 50:
+            return 1.4826 * np.median(np.abs(r)) if m > 0 else 0.0, 0.0
+        per = m // 6
+        x = np.empty(6)
+        ss = np.empty(6)
+        for b in range(6):
+            rb = r[b * per : (b + 1) * per]
+            med = np.median(rb)
+            ss[b] = 1.4826 * np.median(np.abs(rb - med))
+            zb = z[b * per : (b + 1) * per].mean()
+            x[b] = zb * zb
+        xm = x.mean()
+        sm = ss.mean()
+        sxx = ((x - xm) ** 2).sum()
+        c2 = ((x - xm) * (ss - sm)).sum() / sxx if sxx > 0 else 0.0
+        c0 = sm - c2 * xm
+        return max(0.0, c0), max(0.0, c2)
+
+    @njit
+    def refine_floor(pts, rng, thresh, n0, off0, up):  # pragma: no cover - compiled
+        """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
+        offset, inlier mask, and noise coefficients (c0, c2)."""
+        N = pts.shape[0]
+        mask = np.empty(N, np.bool_)
+        res = np.empty(N)
+        w = np.ones(N)
+        for i in range(N):
+            mask[i] = (
+                abs(pts[i, 0] * n0[0] + pts[i, 1] * n0[1] + pts[i, 2] * n0[2] + off0) <= thresh[i]
+            )
+        c0 = 0.0
+        c2 = 0.0
+        for _ in range(3):
+            n, off = _floor_lsq(pts, mask, w, up)
+            for i in range(N):
+                res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
+            c0, c2 = _floor_noise(res, rng, mask)
+            cnt = 0
+            for i in range(N):
+                sig = c0 + c2 * rng[i] * rng[i]
+                tight = min(thresh[i], 0.004 + 3.0 * sig)
+                mask[i] = abs(res[i]) <= tight
+                w[i] = 1.0 / (sig + 0.002) ** 2
+                cnt += mask[i]
+            if cnt < 3:
+                for i in range(N):
+                    mask[i] = abs(res[i]) <= thresh[i]
+        n, off = _floor_lsq(pts, mask, w, up)
+        return n, off, mask, c0, c2
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
+    refine_floor = None  # type: ignore[assignment]

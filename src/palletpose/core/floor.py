@@ -152,12 +152,14 @@ def fit_floor_ransac(
             break
         if all(n[k] @ n[j] < np.cos(np.radians(0.5)) or abs(off[k] - off[j]) > 0.01 for j in seeds):
             seeds.append(k)
-    refined = [
-        _refine_floor(
-            pts, rng_pts, thresh, np.abs(pts @ n[k] + off[k]) <= thresh, up_prior, viewpoint
-        )
-        for k in seeds
-    ]
+    # Refinement works on the points in range order: the noise model's range bins are then
+    # contiguous runs, with no sort per iteration.
+    order_r = np.argsort(rng_pts, kind="stable")
+    pts_r = np.ascontiguousarray(pts[order_r], dtype=np.float64)
+    rng_r = np.ascontiguousarray(rng_pts[order_r], dtype=np.float64)
+    thr_r = np.ascontiguousarray(thresh[order_r], dtype=np.float64)
+    refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
+    pts, rng_pts = pts_r, rng_r
     sig = refined[0][3].sigma(rng_pts)
     band = 0.004 + 3.0 * np.asarray(sig)
     w = 1.0 / (np.asarray(sig) + 0.002) ** 2
@@ -172,7 +174,9 @@ def fit_floor_ransac(
             and scores[k] >= 0.3 * scores[pick]
         ):
             pick = k
-    normal, offset, mask, _ = refined[pick]
+    normal, offset, mask_r, _ = refined[pick]
+    mask = np.zeros(n_pts, dtype=bool)
+    mask[order_r] = mask_r
     return normal, offset, mask
 
 
@@ -180,23 +184,31 @@ def _refine_floor(
     pts: NDArray,
     rng_pts: NDArray,
     thresh: NDArray,
-    mask: NDArray[np.bool_],
+    n0: F64,
+    off0: float,
     up_prior: F64,
-    viewpoint: F64,
 ) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
+    """Iteratively reweighted refit of one hypothesis; ``pts`` sorted by range ``rng_pts``."""
+    if _k.HAVE_NUMBA:
+        normal, offset, mask, c0, c2 = _k.refine_floor(
+            pts, rng_pts, thresh, np.asarray(n0, dtype=np.float64), off0, up_prior.astype(float)
+        )
+        return normal, float(offset), mask, FloorNoise(float(c0), float(c2))
+    mask = np.abs(pts @ n0 + off0) <= thresh
     weights = np.ones(len(pts))
     noise = FloorNoise(0.0, 0.0)
     for _ in range(3):
         normal, offset = _lsq_plane(pts[mask], up_prior, weights[mask])
         # Tighten to the measured noise so low boards and bases do not tilt the fit, and
         # weight by inverse variance: near floor is precise and rarely cluttered.
-        noise = floor_noise(pts[mask], normal, offset, viewpoint)
+        res = pts @ normal + offset
+        noise = _noise_of(res[mask], rng_pts[mask])
         sig = noise.sigma(rng_pts)
         tight = np.minimum(thresh, 0.004 + 3.0 * sig)
-        mask = np.abs(pts @ normal + offset) <= tight
+        mask = np.abs(res) <= tight
         weights = 1.0 / (np.asarray(sig) + 0.002) ** 2
         if mask.sum() < 3:
-            mask = np.abs(pts @ normal + offset) <= thresh
+            mask = np.abs(res) <= thresh
     normal, offset = _lsq_plane(pts[mask], up_prior, weights[mask])
     return normal, offset, mask, noise
 
@@ -216,13 +228,18 @@ def floor_noise(pts: NDArray, normal: F64, offset: float, viewpoint: F64) -> Flo
     """Fit sigma(z) = c0 + c2 z² to the floor inliers' height residuals (robust, binned)."""
     res = pts @ normal + offset
     z = np.linalg.norm(pts - viewpoint, axis=1)
+    order = np.argsort(z, kind="stable")
+    return _noise_of(res[order], z[order])
+
+
+def _noise_of(res: NDArray, z: NDArray) -> FloorNoise:
+    """sigma(z) = c0 + c2 z² from residuals ``res`` at ranges ``z`` (ascending)."""
     if len(z) < 50:
         return FloorNoise(float(1.4826 * np.median(np.abs(res))) if len(res) else 0.0, 0.0)
     # Six equal-count range bins at once: robust sigma per bin, then a line in z².
-    order = np.argsort(z)
     k = len(z) // 6 * 6
-    zz = z[order[:k]].reshape(6, -1)
-    rr = res[order[:k]].reshape(6, -1)
+    zz = z[:k].reshape(6, -1)
+    rr = res[:k].reshape(6, -1)
     med = np.median(rr, axis=1, keepdims=True)
     ss = 1.4826 * np.median(np.abs(rr - med), axis=1)
     x = zz.mean(axis=1) ** 2
