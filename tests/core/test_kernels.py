@@ -82,3 +82,32 @@ def test_refine_floor_matches_numpy(monkeypatch):
         )
         < 0.05
     )
+
+
+def test_template_scores_match_numpy(monkeypatch):
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        nr, nc = int(rng.integers(2, 25)), int(rng.integers(2, 40))
+        T = (rng.random((nr, nc)) > 0.5).astype(float)
+        w = (rng.random((nr, nc)) > 0.3).astype(float)
+        kern = Tm._Kernel(
+            nc, Tm._rects_of(w * (2 * T - 1)), Tm._rects_of(w * (1 - T)), Tm._rects_of(w), w.sum()
+        )
+        monkeypatch.setitem(Tm._KERNELS, (id(T), id(w)), kern)
+        occ = rng.random((nr, nc + 30))
+        known = occ + rng.random((nr, nc + 30))
+        ints = (Tm._BandSums(Tm._integral(occ)), Tm._BandSums(Tm._integral(known)))
+        a = Tm._scores(ints, nc + 30, T, w)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        b = Tm._scores(ints, nc + 30, T, w)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        # and both equal the direct sum over every shift
+        direct = [
+            (w * (T * occ[:, k : k + nc] + (1 - T) * (known - occ)[:, k : k + nc])).sum()
+            / (w * known[:, k : k + nc]).sum()
+            for k in range(31)
+        ]
+        assert np.allclose(a[0], b[0]) and np.allclose(a[1], b[1])
+        assert np.allclose(a[0], direct)

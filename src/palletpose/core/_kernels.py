@@ -19,6 +19,7 @@ __all__ = [
     "msac_costs",
     "refine_floor",
     "sanitize_depth",
+    "template_scores",
 ]
 
 HAVE_NUMBA = False
@@ -263,6 +264,31 @@ if HAVE_NUMBA:
         n, off = _floor_lsq(pts, mask, w, up)
         return n, off, mask, c0, c2
 
+    @njit
+    def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled
+        """Agreement and coverage of a template at every shift k < nk, from rectangle sums
+        on the integral images of known*occ (``Ia``) and known (``Ik``). Each box row is
+        (r0, r1, c0, c1, term): term 0 adds to the numerator on Ia, 1 to the numerator on Ik,
+        2 to the denominator on Ik."""
+        num = np.zeros(nk)
+        den = np.zeros(nk)
+        for i in range(boxes.shape[0]):
+            r0, r1, c0, c1, term = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3], boxes[i, 4]
+            v = vals[i]
+            integ = Ia if term == 0 else Ik
+            out = den if term == 2 else num
+            for k in range(nk):
+                s = integ[r1, c1 + k] - integ[r0, c1 + k] - integ[r1, c0 + k] + integ[r0, c0 + k]
+                out[k] += v * s
+        ag = np.zeros(nk)
+        cov = np.zeros(nk)
+        for k in range(nk):
+            if den[k] > 1e-9:
+                ag[k] = num[k] / den[k]
+            if total > 0:
+                cov[k] = den[k] / total
+        return ag, cov
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
-    refine_floor = None  # type: ignore[assignment]
+    refine_floor = template_scores = None  # type: ignore[assignment]

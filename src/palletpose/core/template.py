@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from palletpose.catalogue import FaceRect, FaceTemplate
 from palletpose.config import TemplateConfig
+from palletpose.core import _kernels as _k
 
 __all__ = [
     "Evidence",
@@ -486,6 +487,17 @@ class _Kernel:
     k: _Rects  # coefficients w(1-T) on known
     d: _Rects  # coefficients w on known
     total: float
+    # All rectangles in one table for the compiled scorer: (r0, r1, c0, c1, term), values.
+    boxes: NDArray[np.int64] = field(init=False, repr=False)
+    vals: F64 = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        parts = [(self.a, 0), (self.k, 1), (self.d, 2)]
+        boxes = np.concatenate(
+            [np.column_stack([r.r0, r.r1, r.c0, r.c1, np.full(len(r.val), t)]) for r, t in parts]
+        ).astype(np.int64)
+        object.__setattr__(self, "boxes", np.ascontiguousarray(boxes.reshape(-1, 5)))
+        object.__setattr__(self, "vals", np.concatenate([r.val for r, _ in parts]))
 
 
 # Kernels of the cached template maps, keyed by the maps' identity (both caches are cleared
@@ -546,6 +558,8 @@ def _scores(
     nk = ncol_padded - kern.width_cells + 1
     if nk <= 0:
         return np.zeros(0), np.zeros(0)
+    if _k.HAVE_NUMBA:
+        return _k.template_scores(I_a.integral, I_k.integral, kern.boxes, kern.vals, nk, kern.total)
     num = I_a.sums(kern.a, nk) + I_k.sums(kern.k, nk)
     den = I_k.sums(kern.d, nk)
     with np.errstate(invalid="ignore", divide="ignore"):
