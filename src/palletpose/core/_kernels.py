@@ -15,6 +15,7 @@ import numpy as np
 __all__ = [
     "HAVE_NUMBA",
     "band_select",
+    "em_face_line",
     "gather_crossings",
     "msac_costs",
     "refine_floor",
@@ -289,6 +290,76 @@ if HAVE_NUMBA:
                 cov[k] = den[k] / total
         return ag, cov
 
+    @njit
+    def em_face_line(
+        ab, n0, off0, sigma0, W, sigma_floor, toward, face_n, cos_max, iters
+    ):  # pragma: no cover - compiled
+        """EM of ``detector._em_face_line``: a Gaussian face about the line against a
+        background uniform behind it; weighted total-least-squares refit each round."""
+        N = ab.shape[0]
+        n = n0.copy()
+        off = off0
+        sigma = sigma0
+        pi = 0.5
+        d = np.empty(N)
+        r = np.empty(N)
+        norm = 1.0 / np.sqrt(2.0 * np.pi)
+        for _ in range(iters):
+            nwin = 0
+            for i in range(N):
+                d[i] = ab[i, 0] * n[0] + ab[i, 1] * n[1] + off
+                if abs(d[i]) <= W:
+                    nwin += 1
+            if nwin < 20:
+                break
+            rs = 0.0
+            rdd = 0.0
+            for i in range(N):
+                r[i] = 0.0
+                di = d[i]
+                if abs(di) <= W:
+                    g = pi * np.exp(-0.5 * (di / sigma) ** 2) * norm / sigma
+                    bg = (1.0 - pi) / W if di < 0 else 0.0
+                    r[i] = g / (g + bg + 1e-300)
+                    rs += r[i]
+                    rdd += r[i] * di * di
+            if rs < 10:
+                break
+            pi = min(max(rs / nwin, 0.05), 0.95)
+            new_sigma = max(np.sqrt(rdd / rs), sigma_floor)
+            ca = 0.0
+            cb = 0.0
+            for i in range(N):
+                ca += r[i] * ab[i, 0]
+                cb += r[i] * ab[i, 1]
+            ca /= rs
+            cb /= rs
+            sxx = 0.0
+            syy = 0.0
+            sxy = 0.0
+            for i in range(N):
+                if r[i] != 0.0:
+                    da = ab[i, 0] - ca
+                    db = ab[i, 1] - cb
+                    sxx += r[i] * da * da
+                    syy += r[i] * db * db
+                    sxy += r[i] * da * db
+            theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+            n2 = np.array([-np.sin(theta), np.cos(theta)])
+            if n2[0] * (toward[0] - ca) + n2[1] * (toward[1] - cb) < 0:
+                n2 = -n2
+            off2 = -(n2[0] * ca + n2[1] * cb)
+            if n2[0] * face_n[0] + n2[1] * face_n[1] < cos_max:
+                break  # a different surface took over
+            moved = abs(off2 - off) + abs(n2[0] * n[1] - n2[1] * n[0])
+            settled = abs(new_sigma - sigma) < 0.02 * sigma
+            n = n2
+            off = off2
+            sigma = new_sigma
+            if moved < 1e-5 and settled:
+                break
+        return n, off, sigma
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
-    refine_floor = template_scores = None  # type: ignore[assignment]
+    refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]

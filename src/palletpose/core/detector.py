@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from palletpose.catalogue import FaceTemplate, PalletType, get_pallet_type, load_catalogue
 from palletpose.config import DetectorConfig
+from palletpose.core import _kernels as _k
 from palletpose.core.band import LevelFrame, band_points, level_frame, voxelize
 from palletpose.core.clustering import cluster_voxels
 from palletpose.core.face_plane import (
@@ -609,7 +610,6 @@ def polish_plane(
         cur = f1
         ev = ev.recross(vp_level, cur)
     sigma = max(t_med / 3.0, sigma_floor)
-    pi = 0.5
     # The plane now moves by millimetres: keep the samples' crossings (which pixels lie on
     # the face) and update only their distances, a line's worth of arithmetic per round.
     on_face = (ev.h >= h_lo) & (ev.h <= _FACE_POLISH_MAX_H)
@@ -627,7 +627,42 @@ def polish_plane(
     front = d0[(d0 > 0) & (d0 <= W)]
     if len(front) >= 20:
         sigma_floor = max(sigma_floor, 0.5 * float(np.median(front)) / 0.6745)
-    for _ in range(6):
+    n, off, sigma = _em_face_line(
+        ab_all, n, off, sigma, W, sigma_floor, vp_level[:2], face.normal, np.cos(np.radians(10.0))
+    )
+    o = cur.origin_ab
+    return FaceFrame(n, off, o - n * (n @ o + off), cur.reference), sigma
+
+
+def _em_face_line(
+    ab_all: F64,
+    n: F64,
+    off: float,
+    sigma: float,
+    W: float,
+    sigma_floor: float,
+    toward: F64,
+    face_n: F64,
+    cos_max: float,
+    iters: int = 6,
+) -> tuple[F64, float, float]:
+    """EM rounds of :func:`polish_plane` on fixed samples (level a, b); (normal, offset, sigma)."""
+    if _k.HAVE_NUMBA:
+        n2, off2, s2 = _k.em_face_line(
+            np.ascontiguousarray(ab_all, dtype=np.float64),
+            np.asarray(n, dtype=np.float64),
+            float(off),
+            float(sigma),
+            float(W),
+            float(sigma_floor),
+            np.asarray(toward, dtype=np.float64),
+            np.asarray(face_n, dtype=np.float64),
+            float(cos_max),
+            iters,
+        )
+        return n2, float(off2), float(s2)
+    pi = 0.5
+    for _ in range(iters):
         d_all = ab_all[:, 0] * n[0] + ab_all[:, 1] * n[1] + off
         win = np.abs(d_all) <= W  # the window moves with the plane
         if win.sum() < 20:
@@ -642,16 +677,15 @@ def polish_plane(
             break
         pi = float(np.clip(rs / len(d), 0.05, 0.95))
         new_sigma = max(float(np.sqrt(np.sum(r * d * d) / rs)), sigma_floor)
-        n2, off2 = fit_line_lsq(ab, vp_level[:2], r)
-        if n2 @ face.normal < np.cos(np.radians(10.0)):
+        n2, off2 = fit_line_lsq(ab, toward, r)
+        if n2 @ face_n < cos_max:
             break  # a different surface took over
         moved = abs(off2 - off) + abs(float(n2 @ np.array([n[1], -n[0]])))
         settled = abs(new_sigma - sigma) < 0.02 * sigma
         n, off, sigma = n2, off2, new_sigma
         if moved < 1e-5 and settled:
             break
-    o = cur.origin_ab
-    return FaceFrame(n, off, o - n * (n @ o + off), cur.reference), sigma
+    return n, off, sigma
 
 
 def _widest_opening(grid) -> float:
