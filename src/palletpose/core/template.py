@@ -262,6 +262,24 @@ def _level(n: int) -> int:
     return _LEVELS[-1]
 
 
+# Small integer ids of template geometries: identical faces of different types (EPAL and ISO
+# long) share maps, and a cache key is cheap to hash. Keyed by the template object's id, with
+# the object kept alive in the value so that an id is never reused while its entry lives.
+_GEOMETRY_IDS: dict[tuple, int] = {}
+_TEMPLATE_GEOMETRY: dict[int, tuple[FaceTemplate, int]] = {}
+_BASE_MAPS: dict[tuple, tuple[F64, F64]] = {}
+
+
+def _geometry_id(tmpl: FaceTemplate) -> int:
+    hit = _TEMPLATE_GEOMETRY.get(id(tmpl))
+    if hit is not None and hit[0] is tmpl:
+        return hit[1]
+    geom = (tmpl.solids, tmpl.pockets, tmpl.width, tmpl.height)
+    gid = _GEOMETRY_IDS.setdefault(geom, len(_GEOMETRY_IDS))
+    _TEMPLATE_GEOMETRY[id(tmpl)] = (tmpl, gid)
+    return gid
+
+
 def template_maps(
     tmpl: FaceTemplate,
     cell: float,
@@ -270,16 +288,22 @@ def template_maps(
     view: ViewSmear | None = None,
 ) -> tuple[F64, F64]:
     q = view.quantized(cell) if view is not None else (0, 0, 1)
-    # Keyed by geometry, so identical faces of different types (EPAL and ISO long) share maps.
-    key = (tmpl.solids, tmpl.pockets, tmpl.width, tmpl.height, cell, nrow, ignore_below, q)
+    gid = _geometry_id(tmpl)
+    key = (gid, cell, nrow, ignore_below, q)
     hit = _MAP_CACHE.get(key)
     if hit is None:
-        if len(_MAP_CACHE) > 1024:
+        if len(_MAP_CACHE) > 4096:
             _MAP_CACHE.clear()
             _KERNELS.clear()
-        T, w = _template_maps(tmpl, cell, nrow, ignore_below)
+        base_key = (gid, cell, nrow, ignore_below)
+        base = _BASE_MAPS.get(base_key)
+        if base is None:
+            base = _BASE_MAPS[base_key] = _template_maps(tmpl, cell, nrow, ignore_below)
+        T, w = base[0].copy(), base[1]
         if q[0] or q[1]:
             w = w * (1.0 - smear_mask(tmpl, cell, nrow, q[0] * cell, q[1] * cell, q[2]))
+        else:
+            w = w.copy()
         T.setflags(write=False)
         w.setflags(write=False)
         hit = _MAP_CACHE[key] = (T, w)
@@ -299,22 +323,24 @@ def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float,
     s_edges = -tmpl.width / 2 + cell * np.arange(ncol + 1)
     h_edges = cell * np.arange(nrow + 1)
     m = np.zeros((nrow, ncol))
+    bands: list[tuple[float, float, float, float]] = []
     for p in tmpl.pockets:
         if dh > 0:
-            m = np.maximum(
-                m,
-                FaceTemplate("", "", 0, 0, (FaceRect(p.s0, p.s1, p.h0, p.h0 + dh),), (), ()).raster(
-                    s_edges, h_edges
-                ),
-            )
+            bands.append((p.s0, p.s1, p.h0, p.h0 + dh))
         if ds > 0:
-            band = (
-                FaceRect(p.s0, p.s0 + ds, p.h0, p.h1)
-                if side > 0
-                else FaceRect(p.s1 - ds, p.s1, p.h0, p.h1)
+            bands.append(
+                (p.s0, p.s0 + ds, p.h0, p.h1) if side > 0 else (p.s1 - ds, p.s1, p.h0, p.h1)
             )
-            m = np.maximum(m, FaceTemplate("", "", 0, 0, (band,), (), ()).raster(s_edges, h_edges))
+    for s0, s1, h0, h1 in bands:
+        np.maximum(
+            m, np.outer(_cell_overlap(h_edges, h0, h1), _cell_overlap(s_edges, s0, s1)), out=m
+        )
     return (m > 0.3).astype(np.float64)
+
+
+def _cell_overlap(edges: F64, a: float, b: float) -> F64:
+    """Share of each cell between consecutive ``edges`` that lies within [a, b]."""
+    return np.clip(np.minimum(edges[1:], b) - np.maximum(edges[:-1], a), 0.0, None) / np.diff(edges)
 
 
 def _part_fraction(
