@@ -696,16 +696,20 @@ def match_templates(
     return accepted, rejected
 
 
+def _run_arrays(state: NDArray[np.int8]) -> tuple[NDArray, NDArray, NDArray]:
+    """Runs of equal values: (value, start, end) arrays, ends exclusive."""
+    n = len(state)
+    if n == 0:
+        z = np.zeros(0, dtype=np.intp)
+        return z.astype(state.dtype), z, z
+    starts = np.flatnonzero(np.r_[True, state[1:] != state[:-1]])
+    ends = np.r_[starts[1:], n]
+    return state[starts], starts, ends
+
+
 def _runs(state: NDArray[np.int8]) -> list[tuple[int, int, int]]:
-    out: list[tuple[int, int, int]] = []
-    k = 0
-    while k < len(state):
-        j = k
-        while j < len(state) and state[j] == state[k]:
-            j += 1
-        out.append((int(state[k]), k, j))
-        k = j
-    return out
+    v, a, b = _run_arrays(state)
+    return list(zip(v.tolist(), a.tolist(), b.tolist(), strict=True))
 
 
 def _clean_states(
@@ -715,22 +719,26 @@ def _clean_states(
 
     Real faces have ribs in the pockets (plastic pallets: solid runs up to ``max_rib``
     cells), recesses and cracks in the blocks (open runs up to ``max_crack``, narrower than
-    any pocket) and dropout (unknown runs up to ``max_gap``).
+    any pocket) and dropout (unknown runs up to ``max_gap``). Each rule looks at the runs as
+    they stood before it: a run between two runs of one known state that is short enough
+    takes their state.
     """
     st = state.copy()
     for rule in ("gap", "rib", "crack", "gap"):
-        runs = _runs(st)
-        for i in range(1, len(runs) - 1):
-            v, a, b = runs[i]
-            left, right = runs[i - 1][0], runs[i + 1][0]
-            if left != right or left == 0:
-                continue
-            if rule == "gap" and v == 0 and b - a <= max_gap:
-                st[a:b] = left
-            elif rule == "rib" and v == 1 and left == -1 and b - a <= max_rib:
-                st[a:b] = left
-            elif rule == "crack" and v == -1 and left == 1 and b - a <= max_crack:
-                st[a:b] = left
+        v, a, b = _run_arrays(st)
+        if len(v) < 3:
+            continue
+        mid, left, right = v[1:-1], v[:-2], v[2:]
+        length = (b - a)[1:-1]
+        ok = (left == right) & (left != 0)
+        if rule == "gap":
+            ok &= (mid == 0) & (length <= max_gap)
+        elif rule == "rib":
+            ok &= (mid == 1) & (left == -1) & (length <= max_rib)
+        else:
+            ok &= (mid == -1) & (left == 1) & (length <= max_crack)
+        for i in np.flatnonzero(ok):
+            st[a[i + 1] : b[i + 1]] = left[i]
     return st
 
 
