@@ -54,6 +54,7 @@ _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face p
 _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
 _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
+_POLISH_MAX_SAMPLES = 4000  # samples the plane polish works on
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
@@ -576,8 +577,13 @@ def polish_plane(
         & (ev.s >= s_range[0] - 0.05)
         & (ev.s <= s_range[1] + 0.05)
     )
-    ev = ev.subset(sub)
-    t_model = t_model[sub] if np.ndim(t_model) else t_model
+    idx = np.flatnonzero(sub)
+    if len(idx) > _POLISH_MAX_SAMPLES:
+        # A plane and a noise level need a few thousand samples, not every pixel of a near
+        # face; the pose refit later uses them all. A regular stride keeps it deterministic.
+        idx = idx[:: int(np.ceil(len(idx) / _POLISH_MAX_SAMPLES))]
+    ev = ev.subset(idx)
+    t_model = t_model[idx] if np.ndim(t_model) else t_model
 
     def pick(e) -> NDArray[np.bool_]:
         return (
