@@ -18,6 +18,7 @@ __all__ = [
     "em_face_line",
     "gather_crossings",
     "msac_costs",
+    "msac_line_costs",
     "refine_floor",
     "sanitize_depth",
     "template_scores",
@@ -96,6 +97,29 @@ if HAVE_NUMBA:
             cnt = 0
             for i in range(N):
                 d = abs(pts[i, 0] * nx + pts[i, 1] * ny + pts[i, 2] * nz + o)
+                t = thresh[i]
+                if d <= t:
+                    acc += d * d
+                    cnt += 1
+                else:
+                    acc += t * t
+            cost[k] = acc
+            count[k] = cnt
+        return cost, count
+
+    @njit
+    def msac_line_costs(ab, normals, offsets, thresh):  # pragma: no cover - compiled
+        """Truncated-quadratic cost and inlier count of each 2D line hypothesis."""
+        K = normals.shape[0]
+        N = ab.shape[0]
+        cost = np.zeros(K)
+        count = np.zeros(K, np.int64)
+        for k in range(K):
+            nx, ny, o = normals[k, 0], normals[k, 1], offsets[k]
+            acc = 0.0
+            cnt = 0
+            for i in range(N):
+                d = abs(ab[i, 0] * nx + ab[i, 1] * ny + o)
                 t = thresh[i]
                 if d <= t:
                     acc += d * d
@@ -362,4 +386,4 @@ if HAVE_NUMBA:
 
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
-    refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
+    refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from palletpose.config import FaceConfig
+from palletpose.core import _kernels as _k
 
 __all__ = ["FACE_FIT_MAX_H", "FacePlane", "face_threshold", "fit_face_planes", "fit_line_lsq"]
 
@@ -129,18 +130,22 @@ def fit_face_planes(
             break
         n, p = n[gate], p[gate]
         off = -np.einsum("ij,ij->i", n, p)
-        dist = np.abs(ab @ n.T + off)
-        inl = dist <= thr[:, None]
-        counts = inl.sum(axis=0)
-        t2 = (thr**2)[:, None]
-        best = int(np.argmin(np.minimum(dist**2, t2).sum(axis=0)))  # MSAC
+        if _k.HAVE_NUMBA:
+            cost, counts = _k.msac_line_costs(
+                np.ascontiguousarray(ab), np.ascontiguousarray(n), off, thr.astype(np.float64)
+            )
+        else:
+            dist = np.abs(ab @ n.T + off)
+            counts = (dist <= thr[:, None]).sum(axis=0)
+            cost = np.minimum(dist**2, (thr**2)[:, None]).sum(axis=0)
+        best = int(np.argmin(cost))  # MSAC
         if counts[best] < config.min_inliers:
             if not planes:
                 notes.append(
                     ("face plane has too few inliers", float(counts[best]), config.min_inliers)
                 )
             break
-        mask = inl[:, best]
+        mask = np.abs(ab @ n[best] + off[best]) <= thr
         normal, offset = n[best], float(off[best])
         for _ in range(2):
             normal, offset = fit_line_lsq(ab[mask], viewpoint_ab)
