@@ -75,6 +75,7 @@ def test_refine_floor_matches_numpy(monkeypatch):
     assert np.allclose(a[0], b[0], atol=1e-9) and abs(a[1] - b[1]) < 1e-9
     assert np.array_equal(a[2], b[2])
     assert abs(a[3].c0 - b[3].c0) < 1e-9 and abs(a[3].c2 - b[3].c2) < 1e-9
+    assert abs(a[4].c0 - b[4].c0) < 1e-9 and abs(a[4].c2 - b[4].c2) < 1e-9
     # and the refit finds the true plane, not the board
     assert (
         np.degrees(

@@ -260,7 +260,8 @@ if HAVE_NUMBA:
     @njit
     def refine_floor(pts, rng, thresh, n0, off0, up):  # pragma: no cover - compiled
         """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
-        offset, inlier mask, and noise coefficients (c0, c2)."""
+        offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
+        of the final plane on it."""
         N = pts.shape[0]
         mask = np.empty(N, np.bool_)
         res = np.empty(N)
@@ -287,7 +288,10 @@ if HAVE_NUMBA:
                 for i in range(N):
                     mask[i] = abs(res[i]) <= thresh[i]
         n, off = _floor_lsq(pts, mask, w, up)
-        return n, off, mask, c0, c2
+        for i in range(N):
+            res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
+        f0, f2 = _floor_noise(res, rng, mask)
+        return n, off, mask, c0, c2, f0, f2
 
     @njit
     def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled

@@ -48,12 +48,11 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     bounds = np.searchsorted(lab[order], np.arange(n + 1))
     clusters: list[Cluster] = []
     rejected: list[Rejection] = []
-    for k in range(n):
+    # Specks (most labels) are not worth a diagnostic line each, nor a Python step.
+    for k in np.flatnonzero(np.diff(bounds) >= config.min_voxels).tolist():
         members = order[bounds[k] : bounds[k + 1]]
         c = vox.centroid[members]
         center = tuple(float(x) for x in c.mean(axis=0))
-        if len(members) < config.min_voxels:
-            continue  # specks are not worth a diagnostic line each
         if len(members) > config.max_voxels:
             rejected.append(
                 Rejection("cluster", "too many voxels", len(members), config.max_voxels, k, center)

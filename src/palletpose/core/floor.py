@@ -99,6 +99,14 @@ def fit_floor_ransac(
     pts: NDArray, up_prior: F64, viewpoint: F64, config: FloorConfig, rng: np.random.Generator
 ) -> tuple[F64, float, NDArray[np.bool_]]:
     """RANSAC a near-horizontal plane; return (unit up normal, offset, inlier mask)."""
+    normal, offset, mask, _ = _fit_floor(pts, up_prior, viewpoint, config, rng)
+    return normal, offset, mask
+
+
+def _fit_floor(
+    pts: NDArray, up_prior: F64, viewpoint: F64, config: FloorConfig, rng: np.random.Generator
+) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
+    """:func:`fit_floor_ransac`, and the noise of the inliers about the final plane."""
     n_pts = len(pts)
     if n_pts < max(3, config.min_inliers):
         raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
@@ -163,10 +171,10 @@ def fit_floor_ransac(
     sig = refined[0][3].sigma(rng_pts)
     band = 0.004 + 3.0 * np.asarray(sig)
     w = 1.0 / (np.asarray(sig) + 0.002) ** 2
-    scores = [float(w[np.abs(pts @ nn + oo) <= band].sum()) for nn, oo, _, _ in refined]
+    scores = [float(w[np.abs(pts @ nn + oo) <= band].sum()) for nn, oo, *_ in refined]
     pick = int(np.argmax(scores))
     # As above: a parallel, well-supported plane clearly below the winner is the floor.
-    for k, (nn, oo, _, _) in enumerate(refined):
+    for k, (nn, oo, *_) in enumerate(refined):
         lower = (oo + nn @ viewpoint) > (refined[pick][1] + refined[pick][0] @ viewpoint) + 0.05
         if (
             lower
@@ -174,10 +182,10 @@ def fit_floor_ransac(
             and scores[k] >= 0.3 * scores[pick]
         ):
             pick = k
-    normal, offset, mask_r, _ = refined[pick]
+    normal, offset, mask_r, _, final_noise = refined[pick]
     mask = np.zeros(n_pts, dtype=bool)
     mask[order_r] = mask_r
-    return normal, offset, mask
+    return normal, offset, mask, final_noise
 
 
 def _refine_floor(
@@ -187,13 +195,20 @@ def _refine_floor(
     n0: F64,
     off0: float,
     up_prior: F64,
-) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
-    """Iteratively reweighted refit of one hypothesis; ``pts`` sorted by range ``rng_pts``."""
+) -> tuple[F64, float, NDArray[np.bool_], FloorNoise, FloorNoise]:
+    """Iteratively reweighted refit of one hypothesis; ``pts`` sorted by range ``rng_pts``.
+    Returns (normal, offset, inliers, the noise that set them, the noise about the result)."""
     if _k.HAVE_NUMBA:
-        normal, offset, mask, c0, c2 = _k.refine_floor(
+        normal, offset, mask, c0, c2, f0, f2 = _k.refine_floor(
             pts, rng_pts, thresh, np.asarray(n0, dtype=np.float64), off0, up_prior.astype(float)
         )
-        return normal, float(offset), mask, FloorNoise(float(c0), float(c2))
+        return (
+            normal,
+            float(offset),
+            mask,
+            FloorNoise(float(c0), float(c2)),
+            FloorNoise(float(f0), float(f2)),
+        )
     mask = np.abs(pts @ n0 + off0) <= thresh
     weights = np.ones(len(pts))
     noise = FloorNoise(0.0, 0.0)
@@ -210,7 +225,8 @@ def _refine_floor(
         if mask.sum() < 3:
             mask = np.abs(res) <= thresh
     normal, offset = _lsq_plane(pts[mask], up_prior, weights[mask])
-    return normal, offset, mask, noise
+    final = _noise_of((pts[mask] @ normal + offset), rng_pts[mask])
+    return normal, offset, mask, noise, final
 
 
 def _lsq_plane(pts: NDArray, up_prior: F64, w: NDArray | None = None) -> tuple[F64, float]:
@@ -257,11 +273,11 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
         raise ValueError("floor.mode is 'mount' but the frame has no T_base_camera/T_base_cloud")
     rng = np.random.default_rng(config.seed)
     pts = _sample_floor_points(frame, config, rng)
-    normal, offset, mask = fit_floor_ransac(pts, frame.up_prior, frame.viewpoint, config, rng)
+    normal, offset, mask, noise = _fit_floor(pts, frame.up_prior, frame.viewpoint, config, rng)
     res = pts[mask] @ normal + offset
     rms = float(np.sqrt(np.mean(res**2))) if mask.any() else 0.0
     fl = _describe(normal, offset, "fitted", int(mask.sum()), rms)
     if not frame.organized:
         fl.pitch_deg = fl.roll_deg = 0.0  # only meaningful for an optical camera
     fl.camera_height_m = float(normal @ frame.viewpoint + offset)
-    return fl, floor_noise(pts[mask], normal, offset, frame.viewpoint)
+    return fl, noise

@@ -93,7 +93,7 @@ def ray_table(intrinsics: CameraIntrinsics) -> F32:
     return table
 
 
-def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig) -> F32:
+def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig) -> tuple[F32, int]:
     if not isinstance(intrinsics, CameraIntrinsics):
         raise ValueError(f"intrinsics: expected CameraIntrinsics, got {type(intrinsics).__name__}")
     arr = np.asarray(depth)
@@ -122,14 +122,18 @@ def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig)
             )
     # Invalid pixels (NaN, inf, <= 0) become 0 = no measurement.
     if _k.HAVE_NUMBA:
-        return _k.sanitize_depth(np.ascontiguousarray(d))[0]
-    return np.where(finite_pos, d, np.float32(0.0)).astype(np.float32, copy=False)
+        out, n_valid = _k.sanitize_depth(np.ascontiguousarray(d))
+        return out, int(n_valid)
+    assert finite_pos is not None
+    return np.where(finite_pos, d, np.float32(0.0)).astype(np.float32, copy=False), int(
+        np.count_nonzero(finite_pos)
+    )
 
 
 def prepare_frame(frame: DepthFrame | PointCloudFrame, config: PointsConfig) -> PreparedFrame:
     """Validate a frame and bring it to the working form; raise ``ValueError`` naming the field."""
     if isinstance(frame, DepthFrame):
-        depth = _check_depth(frame.depth, frame.intrinsics, config)
+        depth, n_valid = _check_depth(frame.depth, frame.intrinsics, config)
         T = (
             None
             if frame.T_base_camera is None
@@ -145,7 +149,7 @@ def prepare_frame(frame: DepthFrame | PointCloudFrame, config: PointsConfig) -> 
             forward=np.array([0.0, 0.0, 1.0]),
             T_base_input=T,
             intrinsics=frame.intrinsics,
-            valid_count=int(np.count_nonzero(depth)),
+            valid_count=n_valid,
         )
     if isinstance(frame, PointCloudFrame):
         pts = as_points(frame.points, "points").astype(np.float32, copy=False)
