@@ -17,8 +17,10 @@ __all__ = [
     "band_select",
     "em_face_line",
     "gather_crossings",
+    "lateral_sse",
     "msac_costs",
     "msac_line_costs",
+    "ray_crossings",
     "refine_floor",
     "sanitize_depth",
     "template_scores",
@@ -129,6 +131,63 @@ if HAVE_NUMBA:
             cost[k] = acc
             count[k] = cnt
         return cost, count
+
+    @njit
+    def ray_crossings(level, vp, fn, foff, origin, lat, ref):  # pragma: no cover - compiled
+        """Crossing (s, h) of each viewpoint→point ray with the face plane (NaN where the ray
+        heads away from the sensor side) and the point's signed distance, float32."""
+        N = level.shape[0]
+        s_out = np.empty(N, np.float32)
+        h_out = np.empty(N, np.float32)
+        d_out = np.empty(N, np.float32)
+        f_o = np.float32(vp[0] * fn[0] + vp[1] * fn[1] + foff)
+        n0, n1, off = np.float32(fn[0]), np.float32(fn[1]), np.float32(foff)
+        o0, o1, o2 = np.float32(vp[0]), np.float32(vp[1]), np.float32(vp[2])
+        g0, g1 = np.float32(origin[0]), np.float32(origin[1])
+        l0, l1, rf = np.float32(lat[0]), np.float32(lat[1]), np.float32(ref)
+        for i in range(N):
+            f_q = level[i, 0] * n0 + level[i, 1] * n1 + off
+            d_out[i] = f_q
+            den = f_o - f_q
+            if den > 1e-6:
+                lam = f_o / den
+                ca = o0 + lam * (level[i, 0] - o0) - g0
+                cb = o1 + lam * (level[i, 1] - o1) - g1
+                s_out[i] = ca * l0 + cb * l1
+                h_out[i] = o2 + lam * (level[i, 2] - o2) - rf
+            else:
+                s_out[i] = np.nan
+                h_out[i] = np.nan
+        return s_out, h_out, d_out
+
+    @njit
+    def lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fine_bin):  # pragma: no cover
+        """Weighted mean squared misfit of a fine solid-share profile ``p`` (weights ``w``,
+        bin ``edges`` relative to the face centre) against the columns' step profile shifted
+        by each of ``shifts``; bins whose ``centers`` leave [d0, d1] do not count."""
+        nbin = len(p)
+        out = np.empty(len(shifts))
+        for j in range(len(shifts)):
+            sh = shifts[j]
+            acc = 0.0
+            wsum = 0.0
+            for b in range(nbin):
+                e0 = edges[b] - sh
+                e1 = edges[b + 1] - sh
+                c = centers[b] - sh
+                if c < d0 or c > d1:
+                    continue
+                tau = 0.0
+                for q in range(cols.shape[0]):
+                    ov = min(e1, cols[q, 1]) - max(e0, cols[q, 0])
+                    if ov > 0:
+                        tau += ov
+                tau /= fine_bin
+                r = p[b] - tau
+                acc += w[b] * r * r
+                wsum += w[b]
+            out[j] = acc / max(wsum, 1e-9)
+        return out
 
     @njit
     def gather_crossings(
@@ -391,3 +450,4 @@ if HAVE_NUMBA:
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
+    ray_crossings = lateral_sse = None  # type: ignore[assignment]

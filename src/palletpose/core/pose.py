@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from palletpose.catalogue import FaceTemplate
 from palletpose.config import PoseConfig
+from palletpose.core import _kernels as _k
 from palletpose.core.face_plane import fit_line_lsq
 from palletpose.core.template import Evidence, FaceFrame
 
@@ -153,16 +154,20 @@ def fit_lateral_offset(
     w = np.sqrt(n)
     shifts = np.arange(-search_m, search_m + 1e-9, 0.001)
     # Within the pocket band the template is solid exactly on its columns: the expected solid
-    # share of each bin is its overlap with the shifted columns (all shifts at once).
-    e0 = edges[:-1][None, :] - shifts[:, None]
-    e1 = edges[1:][None, :] - shifts[:, None]
-    tau = np.zeros_like(e0)
-    for a, b in cols:
-        tau += np.clip(np.minimum(e1, b) - np.maximum(e0, a), 0.0, None)
-    tau /= FINE_BIN
-    c = centers[None, :] - shifts[:, None]
-    ww = w[None, :] * ((c >= d0) & (c <= d1))
-    sse = np.sum(ww * (p[None, :] - tau) ** 2, axis=1) / np.maximum(ww.sum(axis=1), 1e-9)
+    # share of each bin is its overlap with the shifted columns.
+    if _k.HAVE_NUMBA:
+        cols_arr = np.asarray(cols, np.float64)
+        sse = _k.lateral_sse(p, w, edges, centers, shifts, cols_arr, d0, d1, FINE_BIN)
+    else:  # all shifts at once
+        e0 = edges[:-1][None, :] - shifts[:, None]
+        e1 = edges[1:][None, :] - shifts[:, None]
+        tau = np.zeros_like(e0)
+        for a, b in cols:
+            tau += np.clip(np.minimum(e1, b) - np.maximum(e0, a), 0.0, None)
+        tau /= FINE_BIN
+        c = centers[None, :] - shifts[:, None]
+        ww = w[None, :] * ((c >= d0) & (c <= d1))
+        sse = np.sum(ww * (p[None, :] - tau) ** 2, axis=1) / np.maximum(ww.sum(axis=1), 1e-9)
     i = int(np.argmin(sse))
     off = float(shifts[i])
     if 0 < i < len(shifts) - 1:

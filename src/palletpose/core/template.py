@@ -97,6 +97,17 @@ def ray_crossings(
     missing: NDArray[np.bool_] | None = None,
 ) -> Evidence:
     """Crossing of each viewpoint→point ray with the face plane, and the point's distance."""
+    if _k.HAVE_NUMBA and level.dtype == np.float32 and level.flags.c_contiguous:
+        s, h, d = _k.ray_crossings(
+            level,
+            np.asarray(viewpoint, np.float64),
+            np.asarray(face.normal, np.float64),
+            float(face.offset),
+            np.asarray(face.origin_ab, np.float64),
+            np.asarray(face.lateral, np.float64),
+            float(face.reference),
+        )
+        return Evidence(s, h, d, rng, level, missing)
     n = face.normal.astype(np.float32)
     off = np.float32(face.offset)
     f_q = level[:, 0] * n[0] + level[:, 1] * n[1] + off
