@@ -17,9 +17,11 @@ __all__ = [
     "band_select",
     "em_face_line",
     "gather_crossings",
+    "grid_integrals",
     "lateral_sse",
     "msac_costs",
     "msac_line_costs",
+    "rank_peaks",
     "ray_crossings",
     "refine_floor",
     "sanitize_depth",
@@ -353,6 +355,58 @@ if HAVE_NUMBA:
         return n, off, mask, c0, c2, f0, f2
 
     @njit
+    def grid_integrals(S, B, nrow, pad):  # pragma: no cover - compiled
+        """Integral images of known*occ and known over the first ``nrow`` rows of the solid
+        ``S`` and through ``B`` grids, padded by ``pad`` unknown columns each side (see
+        ``template._grid_integrals``)."""
+        ncol = S.shape[1] + 2 * pad
+        Ia = np.zeros((nrow + 1, ncol + 1))
+        Ik = np.zeros((nrow + 1, ncol + 1))
+        # Same summation order as numpy's cumsum down the rows, then along them.
+        for r in range(nrow):
+            for c in range(ncol):
+                cc = c - pad
+                known = 0.0
+                occ_known = 0.0
+                if 0 <= cc < S.shape[1]:
+                    s = S[r, cc]
+                    k = s + B[r, cc]
+                    known = min(max(k / 0.5, 0.0), 1.0)
+                    if k > 0:
+                        occ_known = (s / k) * known
+                Ia[r + 1, c + 1] = Ia[r, c + 1] + occ_known
+                Ik[r + 1, c + 1] = Ik[r, c + 1] + known
+        for r in range(1, nrow + 1):
+            for c in range(1, ncol + 1):
+                Ia[r, c] += Ia[r, c - 1]
+                Ik[r, c] += Ik[r, c - 1]
+        return Ia, Ik
+
+    @njit
+    def rank_peaks(ag, cov, min_cov, radius, count):  # pragma: no cover - compiled
+        """Rank ag·cov + 0.5(1 − cov) where cov ≥ min_cov, and up to ``count`` greedy peaks,
+        each the best within ``radius`` (see ``template._peaks``)."""
+        n = len(ag)
+        rank = np.empty(n)
+        for k in range(n):
+            rank[k] = ag[k] * cov[k] + 0.5 * (1.0 - cov[k]) if cov[k] >= min_cov else -np.inf
+        sc = rank.copy()
+        out = np.full(count, -1, np.int64)
+        for j in range(count):
+            best = -1
+            bv = -np.inf
+            for k in range(n):
+                if sc[k] > bv:
+                    bv = sc[k]
+                    best = k
+            if best < 0:
+                break
+            out[j] = best
+            for k in range(max(0, best - radius), min(n, best + radius + 1)):
+                sc[k] = -np.inf
+        return rank, out
+
+    @njit
     def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled
         """Agreement and coverage of a template at every shift k < nk, from rectangle sums
         on the integral images of known*occ (``Ia``) and known (``Ik``). Each box row is
@@ -450,4 +504,4 @@ if HAVE_NUMBA:
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
-    ray_crossings = lateral_sse = None  # type: ignore[assignment]
+    ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]

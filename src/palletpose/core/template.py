@@ -306,6 +306,7 @@ def template_maps(
         if len(_MAP_CACHE) > 4096:
             _MAP_CACHE.clear()
             _KERNELS.clear()
+            _LIST_MAPS.clear()
         base_key = (gid, cell, nrow, ignore_below)
         base = _BASE_MAPS.get(base_key)
         if base is None:
@@ -326,6 +327,28 @@ def template_maps(
             float(w.sum()),
         )
     return hit
+
+
+# The maps of a whole template list for one grid shape and view level, in one lookup.
+_LIST_MAPS: dict[tuple, tuple[tuple[FaceTemplate, ...], list[tuple[F64, F64]]]] = {}
+
+
+def _maps_of(
+    templates: list[FaceTemplate],
+    cell: float,
+    nrow: int,
+    ignore_below: float,
+    view: ViewSmear | None,
+) -> list[tuple[F64, F64]]:
+    q = view.quantized(cell) if view is not None else (0, 0, 1)
+    key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
+    hit = _LIST_MAPS.get(key)
+    # The templates live in the value, so their ids cannot be reused while it does; the
+    # entries go whenever the map cache is cleared (their kernels go with it).
+    if hit is None:
+        maps = [template_maps(t, cell, nrow, ignore_below, view) for t in templates]
+        hit = _LIST_MAPS[key] = (tuple(templates), maps)
+    return hit[1]
 
 
 def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float, side: int) -> F64:
@@ -571,6 +594,9 @@ def _integral(M: F64) -> F64:
 
 def _grid_integrals(grid: EvidenceGrid, nrow: int, pad: int) -> tuple[_BandSums, _BandSums]:
     """Integral images of known*occ and known, padded by ``pad`` unknown columns each side."""
+    if _k.HAVE_NUMBA:
+        Ia, Ik = _k.grid_integrals(grid.solid, grid.through, nrow, pad)
+        return _BandSums(Ia), _BandSums(Ik)
     S = grid.solid[:nrow]
     K = S + grid.through[:nrow]
     known = np.clip(K / 0.5, 0.0, 1.0)  # half a sample's weight makes a cell fully observed
@@ -634,8 +660,8 @@ def match_templates(
     integrals = _grid_integrals(grid, nrow, pad)
     ncol = grid.solid.shape[1] + 2 * pad
     seen: dict[tuple[int, int], tuple[F64, F64]] = {}
-    for ti, tmpl in enumerate(templates):
-        T, w = template_maps(tmpl, grid.cell, nrow, config.ignore_below_m, view)
+    radius = max(2, round(0.05 / grid.cell))
+    for ti, (T, w) in enumerate(_maps_of(templates, grid.cell, nrow, config.ignore_below_m, view)):
         key = (id(T), id(w))
         if key not in seen:  # identical faces of different types share their scores
             seen[key] = _scores(integrals, ncol, T, w)
@@ -643,9 +669,14 @@ def match_templates(
         per_t.append((ag, cov, T))
         # Rank with the unobserved share counted as chance (0.5): a template that hangs out of
         # the view explains less than one that is seen whole.
-        rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
-        for k in _peaks(rank, radius=max(2, round(0.05 / grid.cell)), count=6):
-            cands.append((float(rank[k]), ti, int(k), float(ag[k]), float(cov[k])))
+        if _k.HAVE_NUMBA:
+            rank, peaks = _k.rank_peaks(ag, cov, float(config.min_coverage), radius, 6)
+            ks = [int(k) for k in peaks if k >= 0]
+        else:
+            rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
+            ks = _peaks(rank, radius=radius, count=6)
+        for k in ks:
+            cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
     cands.sort(key=lambda x: -x[0])
     accepted: list[TemplateMatch] = []
     rejected: list[TemplateMatch] = []
