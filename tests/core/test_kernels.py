@@ -93,16 +93,13 @@ def test_template_scores_match_numpy(monkeypatch):
         nr, nc = int(rng.integers(2, 25)), int(rng.integers(2, 40))
         T = (rng.random((nr, nc)) > 0.5).astype(float)
         w = (rng.random((nr, nc)) > 0.3).astype(float)
-        kern = Tm._Kernel(
-            nc, Tm._rects_of(w * (2 * T - 1)), Tm._rects_of(w * (1 - T)), Tm._rects_of(w), w.sum()
-        )
-        monkeypatch.setitem(Tm._KERNELS, (id(T), id(w)), kern)
+        kern = Tm.kernel_of(T, w)
         occ = rng.random((nr, nc + 30))
         known = occ + rng.random((nr, nc + 30))
         ints = (Tm._BandSums(Tm._integral(occ)), Tm._BandSums(Tm._integral(known)))
-        a = Tm._scores(ints, nc + 30, T, w)
+        a = Tm._scores(ints, nc + 30, kern)
         monkeypatch.setattr(K, "HAVE_NUMBA", False)
-        b = Tm._scores(ints, nc + 30, T, w)
+        b = Tm._scores(ints, nc + 30, kern)
         monkeypatch.setattr(K, "HAVE_NUMBA", True)
         # and both equal the direct sum over every shift
         direct = [

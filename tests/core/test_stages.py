@@ -31,6 +31,7 @@ from palletpose.core.template import (
     _scores,
     classify,
     generic_template,
+    kernel_of,
     match_templates,
     template_maps,
 )
@@ -223,7 +224,8 @@ def test_scores_equal_a_brute_force_sum():
     nrow = grid.solid.shape[0]
     T, w = template_maps(tmpl, grid.cell, nrow, 0.025)
     pad = T.shape[1]
-    ag, cov = _scores(_grid_integrals(grid, nrow, pad), grid.solid.shape[1] + 2 * pad, T, w)
+    ints = _grid_integrals(grid, nrow, pad)
+    ag, cov = _scores(ints, grid.solid.shape[1] + 2 * pad, kernel_of(T, w))
     K = grid.solid + grid.through
     known = np.clip(K / 0.5, 0, 1)
     occ = np.where(K > 0, grid.solid / np.where(K > 0, K, 1), 0)

@@ -43,6 +43,7 @@ from palletpose.core.template import (
     evidence_grid,
     generic_template,
     match_templates,
+    prepare_kernels,
 )
 from palletpose.geometry import yaw_deg_of
 from palletpose.types import DepthFrame, Detection, DetectionResult, PointCloudFrame, Rejection
@@ -51,6 +52,13 @@ __all__ = ["PalletDetector", "detect"]
 
 F64 = NDArray[np.float64]
 _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face plus margin
+
+
+def _grid_rows(cell: float) -> int:
+    """Rows of the evidence grid (``template.evidence_grid`` up to ``_GRID_H_MAX``)."""
+    return max(1, int(np.ceil(_GRID_H_MAX / cell)))
+
+
 _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
 _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
@@ -95,6 +103,10 @@ class PalletDetector:
             t.faces[f] for t in self.pallet_types for f in ("short", "long") if t.faces[f].pockets
         ]
         self._types_by_name = {t.name: t for t in self.pallet_types}
+        # Scoring kernels for every view level up front (~40 ms once per process and template
+        # set): the first frames at a new viewing angle would otherwise each pay for theirs.
+        tc = self.config.template
+        prepare_kernels(self.templates, tc.cell_m, _grid_rows(tc.cell_m), tc.ignore_below_m)
 
     def _depth_of(self, d: Detection) -> float:
         """Depth of the pallet behind a detected face (its size along the fork direction)."""

@@ -236,9 +236,6 @@ def _template_maps(
     return np.round(T), w
 
 
-_MAP_CACHE: dict[tuple, tuple[F64, F64]] = {}
-
-
 @dataclass(frozen=True)
 class ViewSmear:
     """Where depth noise smears surfaces behind the face into its plane.
@@ -285,6 +282,8 @@ def _geometry_id(tmpl: FaceTemplate) -> int:
     hit = _TEMPLATE_GEOMETRY.get(id(tmpl))
     if hit is not None and hit[0] is tmpl:
         return hit[1]
+    if len(_TEMPLATE_GEOMETRY) > 1024:  # bounded, whatever templates a caller brings
+        _clear_template_caches()
     geom = (tmpl.solids, tmpl.pockets, tmpl.width, tmpl.height)
     gid = _GEOMETRY_IDS.setdefault(geom, len(_GEOMETRY_IDS))
     _TEMPLATE_GEOMETRY[id(tmpl)] = (tmpl, gid)
@@ -298,57 +297,114 @@ def template_maps(
     ignore_below: float,
     view: ViewSmear | None = None,
 ) -> tuple[F64, F64]:
+    """The template's binary map T and its scoring weights w on a grid of ``cell``
+    (uncached: for one-off templates such as the generic ones)."""
     q = view.quantized(cell) if view is not None else (0, 0, 1)
+    T, w = _template_maps(tmpl, cell, nrow, ignore_below)
+    if q[0] or q[1]:
+        w = w * (1.0 - smear_mask(tmpl, cell, nrow, q[0] * cell, q[1] * cell, q[2]))
+    return T, w
+
+
+def _maps_at(
+    tmpl: FaceTemplate, gid: int, cell: float, nrow: int, ignore_below: float, q: tuple
+) -> tuple[F64, F64]:
+    base_key = (gid, cell, nrow, ignore_below)
+    base = _BASE_MAPS.get(base_key)
+    if base is None:
+        base = _BASE_MAPS[base_key] = _template_maps(tmpl, cell, nrow, ignore_below)
+        base[0].setflags(write=False)
+        base[1].setflags(write=False)
+    T, w = base
+    if q[0] or q[1]:
+        w = w * (1.0 - smear_mask(tmpl, cell, nrow, q[0] * cell, q[1] * cell, q[2]))
+    return T, w
+
+
+def kernel_of(T: F64, w: F64) -> _Kernel:
+    """A template map and its weights as scoring rectangles."""
+    return _Kernel(
+        T.shape[1], _rects_of(w * (2 * T - 1)), _rects_of(w * (1 - T)), _rects_of(w), float(w.sum())
+    )
+
+
+def template_kernel(
+    tmpl: FaceTemplate,
+    cell: float,
+    nrow: int,
+    ignore_below: float,
+    view: ViewSmear | None = None,
+) -> _Kernel:
+    """The scoring kernel of a template on a grid and at a view level, cached: identical
+    faces of different types (EPAL and ISO long) share one."""
+    q = view.quantized(cell) if view is not None else (0, 0, 1)
+    return _kernel_at(tmpl, cell, nrow, ignore_below, q)
+
+
+def _kernel_at(
+    tmpl: FaceTemplate, cell: float, nrow: int, ignore_below: float, q: tuple
+) -> _Kernel:
     gid = _geometry_id(tmpl)
     key = (gid, cell, nrow, ignore_below, q)
-    hit = _MAP_CACHE.get(key)
+    hit = _KERNELS.get(key)
     if hit is None:
-        if len(_MAP_CACHE) > 4096:
-            _MAP_CACHE.clear()
-            _KERNELS.clear()
-            _LIST_MAPS.clear()
-        base_key = (gid, cell, nrow, ignore_below)
-        base = _BASE_MAPS.get(base_key)
-        if base is None:
-            base = _BASE_MAPS[base_key] = _template_maps(tmpl, cell, nrow, ignore_below)
-        T, w = base[0].copy(), base[1]
-        if q[0] or q[1]:
-            w = w * (1.0 - smear_mask(tmpl, cell, nrow, q[0] * cell, q[1] * cell, q[2]))
-        else:
-            w = w.copy()
-        T.setflags(write=False)
-        w.setflags(write=False)
-        hit = _MAP_CACHE[key] = (T, w)
-        _KERNELS[(id(T), id(w))] = _Kernel(
-            T.shape[1],
-            _rects_of(w * (2 * T - 1)),
-            _rects_of(w * (1 - T)),
-            _rects_of(w),
-            float(w.sum()),
-        )
+        if len(_KERNELS) > 8192:
+            _clear_template_caches()
+        hit = _KERNELS[key] = kernel_of(*_maps_at(tmpl, gid, cell, nrow, ignore_below, q))
     return hit
 
 
-# The maps of a whole template list for one grid shape and view level, in one lookup.
-_LIST_MAPS: dict[tuple, tuple[tuple[FaceTemplate, ...], list[tuple[F64, F64]]]] = {}
+# The kernels of a whole template list for one grid shape and view level, in one lookup.
+# The templates live in the value, so their ids cannot be reused while it does.
+_LIST_KERNELS: dict[tuple, tuple[tuple[FaceTemplate, ...], list[_Kernel]]] = {}
 
 
-def _maps_of(
+def _kernels_of(
     templates: list[FaceTemplate],
     cell: float,
     nrow: int,
     ignore_below: float,
     view: ViewSmear | None,
-) -> list[tuple[F64, F64]]:
+) -> list[_Kernel]:
     q = view.quantized(cell) if view is not None else (0, 0, 1)
     key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
-    hit = _LIST_MAPS.get(key)
-    # The templates live in the value, so their ids cannot be reused while it does; the
-    # entries go whenever the map cache is cleared (their kernels go with it).
+    hit = _LIST_KERNELS.get(key)
     if hit is None:
-        maps = [template_maps(t, cell, nrow, ignore_below, view) for t in templates]
-        hit = _LIST_MAPS[key] = (tuple(templates), maps)
+        kernels = [_kernel_at(t, cell, nrow, ignore_below, q) for t in templates]
+        hit = _LIST_KERNELS[key] = (tuple(templates), kernels)
     return hit[1]
+
+
+def _clear_template_caches() -> None:
+    # Together: kernel keys hold geometry ids, and list entries hold kernels.
+    _GEOMETRY_IDS.clear()
+    _TEMPLATE_GEOMETRY.clear()
+    _BASE_MAPS.clear()
+    _KERNELS.clear()
+    _LIST_KERNELS.clear()
+
+
+def view_levels() -> list[tuple[int, int, int]]:
+    """Every quantized view level :meth:`ViewSmear.quantized` can return."""
+    out = []
+    for dh in _LEVELS:
+        for ds in _LEVELS:
+            for side in (1, -1) if ds else (1,):
+                out.append((dh, ds, side))
+    return out
+
+
+def prepare_kernels(
+    templates: list[FaceTemplate], cell: float, nrow: int, ignore_below: float
+) -> int:
+    """Build the kernels of ``templates`` for every view level now (tens of milliseconds),
+    so that no frame pays for a level it is the first to need; returns how many exist."""
+    for q in view_levels():
+        key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
+        if key not in _LIST_KERNELS:
+            kernels = [_kernel_at(t, cell, nrow, ignore_below, q) for t in templates]
+            _LIST_KERNELS[key] = (tuple(templates), kernels)
+    return len(_KERNELS)
 
 
 def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float, side: int) -> F64:
@@ -485,11 +541,11 @@ def agreement_at(
 ) -> tuple[float, float]:
     """Agreement and coverage of one template placed at ``s_center``."""
     nrow = grid.solid.shape[0]
-    T, w = template_maps(tmpl, grid.cell, nrow, config.ignore_below_m, view)
-    pad = T.shape[1]
+    kern = kernel_of(*template_maps(tmpl, grid.cell, nrow, config.ignore_below_m, view))
+    pad = kern.width_cells
     k = round((s_center - tmpl.width / 2 - grid.s0) / grid.cell) + pad
     ncol = grid.solid.shape[1] + 2 * pad
-    ag, cov = _scores(_grid_integrals(grid, nrow, pad), ncol, T, w)
+    ag, cov = _scores(_grid_integrals(grid, nrow, pad), ncol, kern)
     if 0 <= k < len(ag):
         return float(ag[k]), float(cov[k])
     return 0.0, 0.0
@@ -560,13 +616,8 @@ class _Kernel:
         object.__setattr__(self, "vals", np.concatenate([r.val for r, _ in parts]))
 
 
-# Kernels of the cached template maps, keyed by the maps' identity (both caches are cleared
-# together, so an id is never reused while its entry lives).
-_KERNELS: dict[tuple[int, int], _Kernel] = {}
-
-
-def _kernel(T: F64, w: F64) -> _Kernel:
-    return _KERNELS[(id(T), id(w))]
+# Kernels by (geometry id, cell, rows, ignore_below, view level).
+_KERNELS: dict[tuple, _Kernel] = {}
 
 
 class _BandSums:
@@ -609,15 +660,14 @@ def _grid_integrals(grid: EvidenceGrid, nrow: int, pad: int) -> tuple[_BandSums,
 
 
 def _scores(
-    integrals: tuple[_BandSums, _BandSums], ncol_padded: int, T: F64, w: F64
+    integrals: tuple[_BandSums, _BandSums], ncol_padded: int, kern: _Kernel
 ) -> tuple[F64, F64]:
-    """Agreement and coverage of template (T, w) at every offset of the padded grid.
+    """Agreement and coverage of a template's kernel at every offset of the padded grid.
 
     agreement = Σ w·known·(T·occ + (1−T)(1−occ)) / Σ w·known, as rectangle sums on integral
     images: the cost per offset is a few lookups per template rectangle.
     """
     I_a, I_k = integrals
-    kern = _kernel(T, w)
     nk = ncol_padded - kern.width_cells + 1
     if nk <= 0:
         return np.zeros(0), np.zeros(0)
@@ -654,19 +704,19 @@ def match_templates(
     """Accepted (non-overlapping) matches, best first, and the best rejected one per region."""
     nrow = grid.solid.shape[0]
     cands: list[tuple[float, int, int, float, float]] = []  # (rank, template, offset, ag, cov)
-    per_t: list[tuple[F64, F64, F64]] = []
+    per_t: list[tuple[F64, F64]] = []
     # Templates may hang out of the grid (a pallet half out of view) by up to their width.
     pad = max((int(np.ceil(t.width / grid.cell - 1e-9)) for t in templates), default=0)
     integrals = _grid_integrals(grid, nrow, pad)
     ncol = grid.solid.shape[1] + 2 * pad
-    seen: dict[tuple[int, int], tuple[F64, F64]] = {}
+    seen: dict[int, tuple[F64, F64]] = {}
     radius = max(2, round(0.05 / grid.cell))
-    for ti, (T, w) in enumerate(_maps_of(templates, grid.cell, nrow, config.ignore_below_m, view)):
-        key = (id(T), id(w))
-        if key not in seen:  # identical faces of different types share their scores
-            seen[key] = _scores(integrals, ncol, T, w)
-        ag, cov = seen[key]
-        per_t.append((ag, cov, T))
+    kernels = _kernels_of(templates, grid.cell, nrow, config.ignore_below_m, view)
+    for ti, kern in enumerate(kernels):
+        if id(kern) not in seen:  # identical faces of different types share their scores
+            seen[id(kern)] = _scores(integrals, ncol, kern)
+        ag, cov = seen[id(kern)]
+        per_t.append((ag, cov))
         # Rank with the unobserved share counted as chance (0.5): a template that hangs out of
         # the view explains less than one that is seen whole.
         if _k.HAVE_NUMBA:
@@ -720,7 +770,7 @@ def match_templates(
         elif owner is None and not any(abs(r.s_center - m.s_center) < 0.3 for r in rejected):
             rejected.append(m)
     if not cands:
-        best_cov = max((float(c.max()) for _, c, _ in per_t if len(c)), default=0.0)
+        best_cov = max((float(c.max()) for _, c in per_t if len(c)), default=0.0)
         rejected.append(
             TemplateMatch(
                 templates[0] if templates else FaceTemplate("none", "short", 0, 0, (), (), ()),
