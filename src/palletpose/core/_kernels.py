@@ -21,6 +21,7 @@ __all__ = [
     "lateral_sse",
     "msac_costs",
     "msac_line_costs",
+    "polish_face",
     "rank_peaks",
     "ray_crossings",
     "refine_floor",
@@ -501,7 +502,186 @@ if HAVE_NUMBA:
                 break
         return n, off, sigma
 
+    @njit
+    def _line_fit(ab, w, toward):  # pragma: no cover - compiled
+        """Weighted total-least-squares line (``face_plane.fit_line_lsq``)."""
+        ws = 0.0
+        ca = 0.0
+        cb = 0.0
+        for i in range(ab.shape[0]):
+            ws += w[i]
+            ca += w[i] * ab[i, 0]
+            cb += w[i] * ab[i, 1]
+        ca /= ws
+        cb /= ws
+        sxx = 0.0
+        syy = 0.0
+        sxy = 0.0
+        for i in range(ab.shape[0]):
+            da = ab[i, 0] - ca
+            db = ab[i, 1] - cb
+            sxx += w[i] * da * da
+            syy += w[i] * db * db
+            sxy += w[i] * da * db
+        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        n = np.array([-np.sin(theta), np.cos(theta)])
+        if n[0] * (toward[0] - ca) + n[1] * (toward[1] - cb) < 0:
+            n = -n
+        return n, -(n[0] * ca + n[1] * cb)
+
+    @njit
+    def polish_face(
+        s,
+        h,
+        dist,
+        level,
+        missing,
+        t_model,
+        t_med,
+        edges,
+        h_lo,
+        h_max,
+        s0,
+        s1,
+        vp,
+        fn,
+        foff,
+        origin,
+        ref,
+        sigma_floor,
+        max_samples,
+        cos_max,
+    ):  # pragma: no cover - compiled
+        """``detector.polish_plane`` in one pass: (status, normal, offset, origin, sigma);
+        status 0: the input plane stands, 1: the plane (normal, offset, origin) as it is,
+        2: with the origin moved onto the final plane."""
+        W = 3.0 * t_med
+        N = len(s)
+        cnt = 0
+        for i in range(N):
+            if (
+                abs(dist[i]) <= W + 0.05
+                and h[i] >= h_lo - 0.03
+                and h[i] <= h_max + 0.03
+                and s[i] >= s0 - 0.05
+                and s[i] <= s1 + 0.05
+            ):
+                cnt += 1
+        idx = np.empty(cnt, np.int64)
+        j = 0
+        for i in range(N):
+            if (
+                abs(dist[i]) <= W + 0.05
+                and h[i] >= h_lo - 0.03
+                and h[i] <= h_max + 0.03
+                and s[i] >= s0 - 0.05
+                and s[i] <= s1 + 0.05
+            ):
+                idx[j] = i
+                j += 1
+        if cnt > max_samples:
+            step = int(np.ceil(cnt / max_samples))
+            idx = idx[::step].copy()
+        M = len(idx)
+        n = np.array([fn[0], fn[1]])
+        off = foff
+        org = np.array([origin[0], origin[1]])
+        sel = np.zeros(M, np.bool_)
+        nsel = 0
+        for m in range(M):
+            i = idx[m]
+            if (
+                abs(dist[i]) <= W
+                and h[i] >= h_lo
+                and h[i] <= h_max
+                and s[i] >= s0
+                and s[i] <= s1
+                and abs(dist[i]) <= t_model[i]
+            ):
+                sel[m] = True
+                nsel += 1
+        if nsel < 20:
+            return 0, n, off, org, max(t_med / 2.0, sigma_floor)
+        nb = len(edges) - 1
+        hist = np.zeros(nb, np.int64)
+        for m in range(M):
+            if sel[m]:
+                x = dist[idx[m]]
+                if x < edges[0] or x > edges[nb]:
+                    continue
+                b = np.searchsorted(edges, x, side="right") - 1
+                if b >= nb:
+                    b = nb - 1
+                hist[b] += 1
+        best = 0
+        bv = -1
+        for b in range(nb):
+            v = 2 * hist[b] + (hist[b - 1] if b > 0 else 0) + (hist[b + 1] if b + 1 < nb else 0)
+            if v > bv:
+                bv = v
+                best = b
+        mode = 0.5 * (edges[best] + edges[best + 1])
+        ab = np.empty((nsel, 2))
+        w = np.empty(nsel)
+        j = 0
+        for m in range(M):
+            if sel[m]:
+                i = idx[m]
+                ab[j, 0] = level[i, 0]
+                ab[j, 1] = level[i, 1]
+                u = (dist[i] - mode) / (1.5 * t_med)
+                w[j] = (1.0 - u * u) ** 2 if abs(u) < 1 else 0.0
+                j += 1
+        n1, off1 = _line_fit(ab, w, vp[:2])
+        sub_level = np.empty((M, 3), np.float32)
+        for m in range(M):
+            for c in range(3):
+                sub_level[m, c] = level[idx[m], c]
+        ss = np.empty(M, np.float32)
+        hh = np.empty(M, np.float32)
+        status = 0
+        if n1[0] * fn[0] + n1[1] * fn[1] >= cos_max:
+            status = 1
+            n = n1
+            off = off1
+            k = n[0] * org[0] + n[1] * org[1] + off
+            org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
+            lat = np.array([n[1], -n[0]])
+            ss, hh, _ = ray_crossings(sub_level, vp, n, off, org, lat, ref)
+        else:
+            for m in range(M):
+                ss[m] = s[idx[m]]
+                hh[m] = h[idx[m]]
+        sigma = max(t_med / 3.0, sigma_floor)
+        non = 0
+        for m in range(M):
+            if hh[m] >= h_lo and hh[m] <= h_max and ss[m] >= s0 and ss[m] <= s1:
+                if not missing[idx[m]]:
+                    non += 1
+        if non < 20:
+            return status, n, off, org, sigma
+        ab_all = np.empty((non, 2))
+        j = 0
+        for m in range(M):
+            if hh[m] >= h_lo and hh[m] <= h_max and ss[m] >= s0 and ss[m] <= s1:
+                if not missing[idx[m]]:
+                    ab_all[j, 0] = sub_level[m, 0]
+                    ab_all[j, 1] = sub_level[m, 1]
+                    j += 1
+        nf = 0
+        front = np.empty(non)
+        for j in range(non):
+            d0 = ab_all[j, 0] * n[0] + ab_all[j, 1] * n[1] + off
+            if d0 > 0 and d0 <= W:
+                front[nf] = d0
+                nf += 1
+        if nf >= 20:
+            sigma_floor = max(sigma_floor, 0.5 * np.median(front[:nf]) / 0.6745)
+        n2, off2, sig2 = em_face_line(ab_all, n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6)
+        return 2, n2, off2, org, sig2
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
+    polish_face = None  # type: ignore[assignment]

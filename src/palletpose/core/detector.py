@@ -581,6 +581,34 @@ def polish_plane(
     t_med = float(np.median(t_model)) if len(t_model) else 0.02
     bin_w = max(0.002, t_med / 8.0)
     W = 3.0 * t_med  # half-width of the window the mixture lives in
+    if _k.HAVE_NUMBA and len(ev.s):
+        status, n, off, o, sigma = _k.polish_face(
+            ev.s,
+            ev.h,
+            ev.dist,
+            np.ascontiguousarray(ev.level),
+            ev.missing if ev.missing is not None else np.zeros(len(ev.s), dtype=bool),
+            np.broadcast_to(np.asarray(t_model, dtype=np.float64), ev.s.shape).copy(),
+            t_med,
+            np.arange(-t_med, t_med + bin_w, bin_w),
+            float(h_lo),
+            _FACE_POLISH_MAX_H,
+            float(s_range[0]),
+            float(s_range[1]),
+            np.asarray(vp_level, dtype=np.float64),
+            np.asarray(face.normal, dtype=np.float64),
+            float(face.offset),
+            np.asarray(face.origin_ab, dtype=np.float64),
+            float(face.reference),
+            float(sigma_floor),
+            _POLISH_MAX_SAMPLES,
+            float(np.cos(np.radians(10.0))),
+        )
+        if status == 0:
+            return face, float(sigma)
+        if status == 2:
+            o = o - n * (n @ o + off)
+        return FaceFrame(n, float(off), o, face.reference), float(sigma)
     # Work on the samples that can matter (a margin covers the plane's small moves).
     sub = (
         (np.abs(ev.dist) <= W + 0.05)
