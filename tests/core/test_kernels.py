@@ -109,3 +109,34 @@ def test_template_scores_match_numpy(monkeypatch):
         ]
         assert np.allclose(a[0], b[0]) and np.allclose(a[1], b[1])
         assert np.allclose(a[0], direct)
+
+
+def test_face_line_ransac_matches_numpy(monkeypatch):
+    from palletpose.config import FaceConfig
+    from palletpose.core.face_plane import fit_face_planes
+
+    rng = np.random.default_rng(2)
+    cfg = FaceConfig()
+    for trial in range(40):
+        # a face line 2 m ahead at a random yaw, a second surface, scattered specks
+        yaw = rng.uniform(-70, 70)
+        t = np.radians(yaw)
+        s = rng.uniform(-0.6, 0.6, 200)
+        face = np.column_stack([s * np.cos(t), 2.0 + s * np.sin(t)])
+        face += rng.normal(0, 0.004, face.shape)
+        side = np.column_stack([rng.uniform(0.7, 0.9, 60), rng.uniform(2.0, 3.0, 60)])
+        specks = rng.uniform([-1, 1], [1, 4], (20, 2))
+        ab = np.concatenate([face, side, specks])[: rng.integers(5, 281)]
+        level = np.column_stack([ab, np.zeros(len(ab))])
+        r = np.linalg.norm(ab, axis=1)
+        out = []
+        for numba in (True, False):
+            monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+            out.append(fit_face_planes(level, r, np.zeros(2), cfg, np.random.default_rng(trial)))
+        (pa, na), (pb, nb) = out
+        assert [n[0] for n in na] == [n[0] for n in nb], trial
+        assert np.allclose([n[1] for n in na], [n[1] for n in nb]), trial
+        assert len(pa) == len(pb), trial
+        for a, b in zip(pa, pb, strict=True):
+            assert np.allclose(a.normal, b.normal, atol=1e-9) and abs(a.offset - b.offset) < 1e-9
+            assert np.array_equal(a.inliers, b.inliers)

@@ -16,6 +16,7 @@ __all__ = [
     "HAVE_NUMBA",
     "band_select",
     "em_face_line",
+    "face_line_ransac",
     "gather_crossings",
     "grid_integrals",
     "lateral_sse",
@@ -530,6 +531,83 @@ if HAVE_NUMBA:
         return n, -(n[0] * ca + n[1] * cb)
 
     @njit
+    def face_line_ransac(ab, thr, ii, jj, vp, cos_gate, min_len, min_inliers):  # pragma: no cover
+        """One round of ``face_plane.fit_face_planes``: line hypotheses through point pairs
+        (ii, jj) facing the viewpoint within the gate, the MSAC best, two refits on its
+        inliers. Returns (status, value, normal, offset, inlier mask); status 0 found, 1 all
+        pairs too short (value: longest), 2 none within the gate (value: smallest angle,
+        deg), 3 too few inliers (value: count); and the best hypothesis' anchor point."""
+        N = ab.shape[0]
+        K = len(ii)
+        nrm = np.empty((K, 2))
+        offs = np.empty(K)
+        src = np.empty(K, np.int64)
+        nk = 0
+        longest = 0.0
+        best_cos = -np.inf
+        any_ok = False
+        for t in range(K):
+            i = ii[t]
+            j = jj[t]
+            dx = ab[j, 0] - ab[i, 0]
+            dy = ab[j, 1] - ab[i, 1]
+            length = np.sqrt(dx * dx + dy * dy)
+            longest = max(longest, length)
+            if length < min_len:
+                continue
+            any_ok = True
+            dx /= length
+            dy /= length
+            n0, n1 = -dy, dx
+            tx = vp[0] - (ab[i, 0] + ab[j, 0]) / 2
+            ty = vp[1] - (ab[i, 1] + ab[j, 1]) / 2
+            tn = np.sqrt(tx * tx + ty * ty) + 1e-12
+            tx /= tn
+            ty /= tn
+            c = n0 * tx + n1 * ty
+            if c < 0:
+                n0, n1 = -n0, -n1
+                c = -c
+            best_cos = max(best_cos, c)
+            if c >= cos_gate:
+                nrm[nk, 0] = n0
+                nrm[nk, 1] = n1
+                offs[nk] = -(n0 * ab[i, 0] + n1 * ab[i, 1])
+                src[nk] = i
+                nk += 1
+        mask = np.zeros(N, np.bool_)
+        empty = np.zeros(2)
+        if not any_ok:
+            return 1, longest, empty, 0.0, mask, empty
+        if nk == 0:
+            deg = np.degrees(np.arccos(min(max(best_cos, -1.0), 1.0)))
+            return 2, deg, empty, 0.0, mask, empty
+        cost, count = msac_line_costs(ab, nrm[:nk], offs[:nk], thr)
+        b = 0
+        for t in range(1, nk):
+            if cost[t] < cost[b]:
+                b = t
+        anchor = np.array([ab[src[b], 0], ab[src[b], 1]])
+        if count[b] < min_inliers:
+            return 3, float(count[b]), empty, 0.0, mask, anchor
+        n = nrm[b].copy()
+        off = offs[b]
+        for i in range(N):
+            mask[i] = abs(ab[i, 0] * n[0] + ab[i, 1] * n[1] + off) <= thr[i]
+        w = np.empty(N)
+        for _ in range(2):
+            for i in range(N):
+                w[i] = 1.0 if mask[i] else 0.0
+            n, off = _line_fit(ab, w, vp)
+            cnt = 0
+            for i in range(N):
+                mask[i] = abs(ab[i, 0] * n[0] + ab[i, 1] * n[1] + off) <= thr[i]
+                cnt += mask[i]
+            if cnt < 3:
+                break
+        return 0, 0.0, n, off, mask, anchor
+
+    @njit
     def polish_face(
         s,
         h,
@@ -684,4 +762,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
-    polish_face = None  # type: ignore[assignment]
+    polish_face = face_line_ransac = None  # type: ignore[assignment]

@@ -104,57 +104,36 @@ def fit_face_planes(
         K = config.iterations
         i = generator.integers(0, n_pts, K)
         j = generator.integers(0, n_pts, K)
-        d = ab[j] - ab[i]
-        length = np.linalg.norm(d, axis=1)
-        ok = length >= min(0.1, 0.5 * min_span_m)
-        if not ok.any():
-            notes.append(("candidate too small for a face line", float(length.max(initial=0)), 0.1))
-            break
-        d = d[ok] / length[ok, None]
-        p = ab[i[ok]]
-        n = np.stack([-d[:, 1], d[:, 0]], axis=1)
-        to_view = viewpoint_ab - (p + ab[j[ok]]) / 2
-        to_view /= np.linalg.norm(to_view, axis=1, keepdims=True) + 1e-12
-        s = np.sign(np.einsum("ij,ij->i", n, to_view))
-        n *= np.where(s == 0, 1.0, s)[:, None]
-        cosang = np.einsum("ij,ij->i", n, to_view)
-        gate = cosang >= cos_gate
-        if not gate.any():
-            notes.append(
-                (
-                    "no face within the angle gate",
-                    float(np.degrees(np.arccos(np.clip(cosang.max(), -1, 1)))),
-                    config.max_angle_deg,
-                )
-            )
-            break
-        n, p = n[gate], p[gate]
-        off = -np.einsum("ij,ij->i", n, p)
+        min_len = min(0.1, 0.5 * min_span_m)
         if _k.HAVE_NUMBA:
-            cost, counts = _k.msac_line_costs(
-                np.ascontiguousarray(ab), np.ascontiguousarray(n), off, thr.astype(np.float64)
+            status, value, normal, offset, mask, anchor = _k.face_line_ransac(
+                np.ascontiguousarray(ab),
+                np.asarray(thr, dtype=np.float64),
+                i,
+                j,
+                np.asarray(viewpoint_ab, dtype=np.float64),
+                float(cos_gate),
+                min_len,
+                config.min_inliers,
             )
+            offset = float(offset)
         else:
-            dist = np.abs(ab @ n.T + off)
-            counts = (dist <= thr[:, None]).sum(axis=0)
-            cost = np.minimum(dist**2, (thr**2)[:, None]).sum(axis=0)
-        best = int(np.argmin(cost))  # MSAC
-        if counts[best] < config.min_inliers:
-            if not planes:
-                notes.append(
-                    ("face plane has too few inliers", float(counts[best]), config.min_inliers)
-                )
+            status, value, normal, offset, mask, anchor = _ransac_round(
+                ab, thr, i, j, viewpoint_ab, cos_gate, min_len, config.min_inliers
+            )
+        if status == 1:
+            notes.append(("candidate too small for a face line", float(value), 0.1))
             break
-        mask = np.abs(ab @ n[best] + off[best]) <= thr
-        normal, offset = n[best], float(off[best])
-        for _ in range(2):
-            normal, offset = fit_line_lsq(ab[mask], viewpoint_ab)
-            mask = np.abs(ab @ normal + offset) <= thr
-            if mask.sum() < 3:
-                break
+        if status == 2:
+            notes.append(("no face within the angle gate", float(value), config.max_angle_deg))
+            break
+        if status == 3:
+            if not planes:
+                notes.append(("face plane has too few inliers", float(value), config.min_inliers))
+            break
         members = remaining[mask]
         span = float(np.ptp(ab[mask] @ np.array([normal[1], -normal[0]]))) if mask.any() else 0.0
-        c = ab[mask].mean(axis=0) if mask.any() else p[best]
+        c = ab[mask].mean(axis=0) if mask.any() else anchor
         tv = viewpoint_ab - c
         ang = float(
             np.degrees(np.arccos(np.clip(normal @ tv / (np.linalg.norm(tv) + 1e-12), -1, 1)))
@@ -172,3 +151,52 @@ def fit_face_planes(
                 notes.append(("face plane narrower than a pallet face", span, min_span_m))
         remaining = remaining[~mask]
     return planes, notes
+
+
+def _ransac_round(
+    ab: F64,
+    thr: NDArray,
+    i: NDArray,
+    j: NDArray,
+    viewpoint_ab: F64,
+    cos_gate: float,
+    min_len: float,
+    min_inliers: int,
+) -> tuple[int, float, F64, float, NDArray[np.bool_], F64]:
+    """One round of the face-line RANSAC (numpy; ``_kernels.face_line_ransac`` compiled):
+    (status, value, normal, offset, inliers, anchor), status 0 found, 1 all pairs too short,
+    2 none within the angle gate, 3 too few inliers; anchor: the best hypothesis' point."""
+    none = np.zeros(len(ab), dtype=bool)
+    d = ab[j] - ab[i]
+    length = np.linalg.norm(d, axis=1)
+    ok = length >= min_len
+    if not ok.any():
+        return 1, float(length.max(initial=0)), np.zeros(2), 0.0, none, np.zeros(2)
+    d = d[ok] / length[ok, None]
+    p = ab[i[ok]]
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    to_view = viewpoint_ab - (p + ab[j[ok]]) / 2
+    to_view /= np.linalg.norm(to_view, axis=1, keepdims=True) + 1e-12
+    s = np.sign(np.einsum("ij,ij->i", n, to_view))
+    n *= np.where(s == 0, 1.0, s)[:, None]
+    cosang = np.einsum("ij,ij->i", n, to_view)
+    gate = cosang >= cos_gate
+    if not gate.any():
+        deg = float(np.degrees(np.arccos(np.clip(cosang.max(), -1, 1))))
+        return 2, deg, np.zeros(2), 0.0, none, np.zeros(2)
+    n, p = n[gate], p[gate]
+    off = -np.einsum("ij,ij->i", n, p)
+    dist = np.abs(ab @ n.T + off)
+    counts = (dist <= thr[:, None]).sum(axis=0)
+    cost = np.minimum(dist**2, (thr**2)[:, None]).sum(axis=0)
+    best = int(np.argmin(cost))  # MSAC
+    if counts[best] < min_inliers:
+        return 3, float(counts[best]), np.zeros(2), 0.0, none, p[best]
+    mask = dist[:, best] <= thr
+    normal, offset = n[best], float(off[best])
+    for _ in range(2):
+        normal, offset = fit_line_lsq(ab[mask], viewpoint_ab)
+        mask = np.abs(ab @ normal + offset) <= thr
+        if mask.sum() < 3:
+            break
+    return 0, 0.0, normal, offset, mask, p[best]
