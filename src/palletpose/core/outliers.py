@@ -21,7 +21,8 @@ def statistical_outlier_mask(points: NDArray, config: OutlierConfig) -> NDArray[
     n = len(points)
     if not config.enabled or n <= config.neighbours + 1:
         return np.ones(n, dtype=bool)
-    tree = cKDTree(points)
+    # Build options only change the tree layout, not the (exact) neighbour distances.
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
     d, _ = tree.query(points, k=config.neighbours + 1)
     mean_d = d[:, 1:].mean(axis=1)
     mu, sd = mean_d.mean(), mean_d.std()
