@@ -140,3 +140,25 @@ def test_face_line_ransac_matches_numpy(monkeypatch):
         for a, b in zip(pa, pb, strict=True):
             assert np.allclose(a.normal, b.normal, atol=1e-9) and abs(a.offset - b.offset) < 1e-9
             assert np.array_equal(a.inliers, b.inliers)
+
+
+def test_classified_grid_matches_numpy(monkeypatch):
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(5)
+    n = 5000
+    ev = Tm.Evidence(
+        rng.uniform(-0.2, 1.4, n).astype(np.float32),
+        rng.uniform(-0.05, 0.25, n).astype(np.float32),
+        rng.normal(-0.01, 0.03, n).astype(np.float32),
+        rng.uniform(1, 3, n).astype(np.float32),
+        rng.normal(size=(n, 3)).astype(np.float32),
+        rng.random(n) < 0.05,
+    )
+    ev.s[:20] = np.nan
+    a = Tm.classified_grid(ev, 0.006, 0.3, -0.1, 1.3, 0.2, 0.01)
+    monkeypatch.setattr(K, "HAVE_NUMBA", False)
+    b = Tm.classified_grid(ev, 0.006, 0.3, -0.1, 1.3, 0.2, 0.01)
+    for x, y in ((a.solid, b.solid), (a.through, b.through), (a.behind_sum, b.behind_sum)):
+        assert x.shape == y.shape and np.allclose(x, y, rtol=1e-5, atol=1e-6)
+    assert np.allclose(a.behind_weight, b.behind_weight, rtol=1e-5, atol=1e-6)

@@ -16,6 +16,7 @@ __all__ = [
     "HAVE_NUMBA",
     "band_select",
     "em_face_line",
+    "evidence_grid",
     "face_line_ransac",
     "gather_crossings",
     "grid_integrals",
@@ -409,6 +410,46 @@ if HAVE_NUMBA:
         return rank, out
 
     @njit
+    def evidence_grid(
+        s, h, dist, missing, sigma, missing_weight, s_lo, cell, nrow, ncol
+    ):  # pragma: no cover - compiled
+        """``template.classify`` and ``template.evidence_grid`` fused: solid, through, and
+        through-weighted depth behind the plane and its weight, per cell (float32 weights
+        summed in float64, as numpy's bincount does)."""
+        S = np.zeros(nrow * ncol)
+        B = np.zeros(nrow * ncol)
+        Bd = np.zeros(nrow * ncol)
+        Bw = np.zeros(nrow * ncol)
+        sig = np.float32(sigma)
+        mw = np.float32(missing_weight)
+        lo = np.float32(s_lo)
+        c32 = np.float32(cell)
+        half = np.float32(-0.5)
+        for i in range(len(s)):
+            ci = np.floor((s[i] - lo) / c32)
+            ri = np.floor(h[i] / c32)
+            if not (ci >= 0 and ci < ncol and ri >= 0 and ri < nrow):
+                continue
+            k = int(ri * np.float32(ncol) + ci)
+            if missing[i]:
+                B[k] += mw
+                continue
+            z = dist[i] / sig
+            ws = np.exp(half * z * z) if abs(z) < 3.0 else np.float32(0.0)
+            wt = np.float32(1.0) - ws if z < -2.0 else np.float32(0.0)
+            S[k] += ws
+            B[k] += wt
+            d = -dist[i] if -dist[i] > 0 else np.float32(0.0)
+            Bd[k] += wt * d
+            Bw[k] += wt
+        return (
+            S.reshape(nrow, ncol),
+            B.reshape(nrow, ncol),
+            Bd.reshape(nrow, ncol),
+            Bw.reshape(nrow, ncol),
+        )
+
+    @njit
     def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled
         """Agreement and coverage of a template at every shift k < nk, from rectangle sums
         on the integral images of known*occ (``Ia``) and known (``Ik``). Each box row is
@@ -762,4 +803,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
-    polish_face = face_line_ransac = None  # type: ignore[assignment]
+    polish_face = face_line_ransac = evidence_grid = None  # type: ignore[assignment]

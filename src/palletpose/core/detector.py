@@ -39,8 +39,8 @@ from palletpose.core.template import (
     ViewSmear,
     agreement_at,
     check_parts,
+    classified_grid,
     classify,
-    evidence_grid,
     generic_template,
     match_templates,
     prepare_kernels,
@@ -272,8 +272,9 @@ class PalletDetector:
             )
             ev = ev.recross(vp_level, face)
             t_solid = np.full(len(ev.dist), tc.solid_sigma * sigma, dtype=np.float32)
-            solid, through = classify(ev, sigma, tc.missing_through_weight)
-            grid = evidence_grid(ev, solid, through, s_lo, s_hi, _GRID_H_MAX, tc.cell_m)
+            grid = classified_grid(
+                ev, sigma, tc.missing_through_weight, s_lo, s_hi, _GRID_H_MAX, tc.cell_m
+            )
             view = view_smear(face, vp_level, sigma, s_mid=float(np.median(s_vox)))
         opening = _widest_opening(grid)
         if opening < _MIN_VOXEL_GAP_M:

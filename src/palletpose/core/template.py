@@ -31,6 +31,7 @@ __all__ = [
     "ViewSmear",
     "agreement_at",
     "check_parts",
+    "classified_grid",
     "classify",
     "evidence_grid",
     "generic_template",
@@ -169,6 +170,28 @@ class EvidenceGrid:
 
     def col_center(self, k: NDArray | int) -> NDArray | float:
         return self.s0 + (np.asarray(k) + 0.5) * self.cell
+
+
+def classified_grid(
+    ev: Evidence,
+    sigma: float,
+    missing_weight: float,
+    s_lo: float,
+    s_hi: float,
+    h_max: float,
+    cell: float,
+) -> EvidenceGrid:
+    """:func:`classify` then :func:`evidence_grid`, in one compiled pass when numba is there."""
+    if not _k.HAVE_NUMBA:
+        solid, through = classify(ev, sigma, missing_weight)
+        return evidence_grid(ev, solid, through, s_lo, s_hi, h_max, cell)
+    ncol = max(1, int(np.ceil((s_hi - s_lo) / cell)))
+    nrow = max(1, int(np.ceil(h_max / cell)))
+    missing = ev.missing if ev.missing is not None else np.zeros(len(ev.s), dtype=bool)
+    S, B, Bd, Bw = _k.evidence_grid(
+        ev.s, ev.h, ev.dist, missing, float(sigma), float(missing_weight), s_lo, cell, nrow, ncol
+    )
+    return EvidenceGrid(S, B, s_lo, cell, Bd, Bw)
 
 
 def evidence_grid(
