@@ -18,6 +18,7 @@ __all__ = [
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
+    "face_thresholds",
     "gather_crossings",
     "grid_integrals",
     "lateral_sse",
@@ -649,6 +650,27 @@ if HAVE_NUMBA:
         return 0, 0.0, n, off, mask, anchor
 
     @njit
+    def face_thresholds(rng, missing, inlier_m, quad, t_max):  # pragma: no cover - compiled
+        """Range-dependent inlier threshold of each sample (``face_plane.face_threshold``),
+        no-return samples given the median of the others; and the median of them all."""
+        N = len(rng)
+        t = np.empty(N)
+        valid = np.empty(N)
+        nv = 0
+        for i in range(N):
+            r = np.float64(rng[i])
+            t[i] = min(max(inlier_m + quad * r * r, inlier_m), t_max)
+            if not missing[i]:
+                valid[nv] = t[i]
+                nv += 1
+        if nv < N:
+            fill = np.median(valid[:nv]) if nv > 0 else 0.0
+            for i in range(N):
+                if missing[i]:
+                    t[i] = fill
+        return t, np.median(t) if N > 0 else 0.02
+
+    @njit
     def polish_face(
         s,
         h,
@@ -803,4 +825,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
-    polish_face = face_line_ransac = evidence_grid = None  # type: ignore[assignment]
+    polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]

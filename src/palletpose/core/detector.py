@@ -255,10 +255,9 @@ class PalletDetector:
             ]
         with timer.stage("evidence"):
             ev = gather_evidence(cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX)
-            t_model = face_threshold(ev.rng, cfg.face)
-            if ev.missing is not None and ev.missing.any():
-                # No-return pixels sit far along their rays; their range says nothing.
-                t_model[ev.missing] = np.median(t_model[~ev.missing]) if (~ev.missing).any() else 0
+            # No-return pixels sit far along their rays: their range says nothing, and they
+            # take the median threshold of the others.
+            t_model, t_med = _sample_thresholds(ev, cfg.face)
             # The RANSAC plane comes from 2 cm voxels: polish it on the full-resolution samples
             # low on the face before classifying against a noise-sized band.
             face, sigma = polish_plane(
@@ -269,6 +268,7 @@ class PalletDetector:
                 tc.ignore_below_m,
                 tc.solid_min_m / tc.solid_sigma,
                 (float(s_vox.min()) - 0.05, float(s_vox.max()) + 0.05),
+                t_med,
             )
             ev = ev.recross(vp_level, face)
             t_solid = np.full(len(ev.dist), tc.solid_sigma * sigma, dtype=np.float32)
@@ -556,6 +556,21 @@ def verify_face(
     return support, float(np.mean(behind))
 
 
+def _sample_thresholds(ev, config) -> tuple[NDArray, float]:
+    """Inlier threshold of each evidence sample from its range (no-return samples: the
+    median of the others), and the median threshold."""
+    if _k.HAVE_NUMBA:
+        missing = ev.missing if ev.missing is not None else np.zeros(len(ev.rng), dtype=bool)
+        t, t_med = _k.face_thresholds(
+            ev.rng, missing, config.inlier_m, config.inlier_quadratic, config.inlier_max_m
+        )
+        return t, float(t_med)
+    t = face_threshold(ev.rng, config)
+    if ev.missing is not None and ev.missing.any():
+        t[ev.missing] = np.median(t[~ev.missing]) if (~ev.missing).any() else 0
+    return t, float(np.median(t)) if len(t) else 0.02
+
+
 def polish_plane(
     ev,
     face: FaceFrame,
@@ -564,6 +579,7 @@ def polish_plane(
     h_lo: float,
     sigma_floor: float,
     s_range: tuple[float, float],
+    t_med: float | None = None,
 ) -> tuple[FaceFrame, float]:
     """Refine the voxel RANSAC plane on the full-resolution face samples and measure the
     face's depth noise; return (plane, sigma).
@@ -579,7 +595,8 @@ def polish_plane(
     quantized depth cannot collapse it onto one disparity level.
     """
     cur = face
-    t_med = float(np.median(t_model)) if len(t_model) else 0.02
+    if t_med is None:
+        t_med = float(np.median(t_model)) if len(t_model) else 0.02
     bin_w = max(0.002, t_med / 8.0)
     W = 3.0 * t_med  # half-width of the window the mixture lives in
     if _k.HAVE_NUMBA and len(ev.s):
