@@ -28,6 +28,7 @@ __all__ = [
     "rank_peaks",
     "ray_crossings",
     "refine_floor",
+    "refit_columns",
     "sanitize_depth",
     "template_scores",
 ]
@@ -671,6 +672,85 @@ if HAVE_NUMBA:
         return t, np.median(t) if N > 0 else 0.02
 
     @njit
+    def refit_columns(
+        level,
+        s0,
+        h0,
+        d0,
+        vp,
+        fn,
+        foff,
+        origin,
+        ref,
+        cols,
+        s_center,
+        t_solid,
+        h_lo,
+        h_top,
+        iters,
+        min_sigma,
+    ):  # pragma: no cover - compiled
+        """``pose.refit_plane``: Tukey-weighted line refits on the samples on the plane inside
+        the template's columns. ``cols`` holds the column intervals with their margins
+        applied. Returns (ok, normal, offset, origin, sigma, samples)."""
+        N = level.shape[0]
+        n = np.array([fn[0], fn[1]])
+        off = foff
+        org = np.array([origin[0], origin[1]])
+        s = s0
+        h = h0
+        d = d0
+        t32 = np.float32(t_solid)
+        sc = np.float32(s_center)
+        lo = np.float32(h_lo)
+        top = np.float32(h_top)
+        sigma = np.nan
+        count = 0
+        sel = np.zeros(N, np.bool_)
+        for it in range(iters):
+            if it:
+                s, h, d = ray_crossings(level, vp, n, off, org, np.array([n[1], -n[0]]), ref)
+            count = 0
+            for i in range(N):
+                ok = abs(d[i]) <= t32 and h[i] >= lo and h[i] <= top
+                if ok:
+                    sr = s[i] - sc
+                    inside = False
+                    for q in range(cols.shape[0]):
+                        if sr >= np.float32(cols[q, 0]) and sr <= np.float32(cols[q, 1]):
+                            inside = True
+                            break
+                    ok = inside
+                sel[i] = ok
+                count += ok
+            if count < 10:
+                return False, n, off, org, sigma, count
+            ab = np.empty((count, 2))
+            res = np.empty(count)
+            j = 0
+            for i in range(N):
+                if sel[i]:
+                    ab[j, 0] = level[i, 0]
+                    ab[j, 1] = level[i, 1]
+                    res[j] = ab[j, 0] * n[0] + ab[j, 1] * n[1] + off
+                    j += 1
+            med = np.median(res)
+            sigma = max(1.4826 * np.median(np.abs(res - med)), min_sigma)
+            w = np.empty(count)
+            wsum = 0.0
+            for j in range(count):
+                u = (res[j] - med) / (4.685 * sigma)
+                w[j] = (1.0 - u * u) ** 2 if abs(u) < 1 else 0.0
+                wsum += w[j]
+            if wsum < 5:
+                for j in range(count):
+                    w[j] = 1.0
+            n, off = _line_fit(ab, w, vp[:2])
+            k = n[0] * org[0] + n[1] * org[1] + off
+            org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
+        return True, n, off, org, sigma, count
+
+    @njit
     def polish_face(
         s,
         h,
@@ -826,3 +906,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
+    refit_columns = None  # type: ignore[assignment]

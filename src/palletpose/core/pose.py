@@ -70,6 +70,38 @@ def refit_plane(
     cur = face
     sel = None
     sigma = float("nan")
+    t_scalar = np.ndim(t_solid) == 0 or (len(t_solid) and np.all(t_solid == t_solid[0]))
+    if _k.HAVE_NUMBA and t_scalar and len(ev.s) and ev.level.flags.c_contiguous:
+        margin = 0.01
+        cols = np.array(
+            [
+                (a + min(margin, 0.25 * (b - a)), b - min(margin, 0.25 * (b - a)))
+                for a, b in tmpl.columns
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 2)
+        ok, n, off, o, sigma, count = _k.refit_columns(
+            ev.level,
+            ev.s,
+            ev.h,
+            ev.dist,
+            np.asarray(viewpoint, dtype=np.float64),
+            np.asarray(face.normal, dtype=np.float64),
+            float(face.offset),
+            np.asarray(face.origin_ab, dtype=np.float64),
+            float(face.reference),
+            cols,
+            float(s_center),
+            float(np.ravel(t_solid)[0]),
+            float(h_lo),
+            float(tmpl.height - 0.005),
+            config.iterations,
+            float(min_sigma),
+        )
+        if not ok:
+            return None
+        cur = FaceFrame(n, float(off), o, face.reference)
+        return PlaneRefit(cur, float(sigma), int(count), _yaw_change(face, cur))
     for it in range(config.iterations):
         e = ev.recross(viewpoint, cur) if it else ev
         on = np.abs(e.dist) <= t_solid
@@ -90,7 +122,11 @@ def refit_plane(
         o_new = o - n * (n @ o + off)
         cur = FaceFrame(n, off, o_new, cur.reference)
     assert sel is not None
-    dyaw = float(
+    return PlaneRefit(cur, sigma, int(sel.sum()), _yaw_change(face, cur))
+
+
+def _yaw_change(face: FaceFrame, cur: FaceFrame) -> float:
+    return float(
         np.degrees(
             np.arctan2(
                 face.normal[0] * cur.normal[1] - face.normal[1] * cur.normal[0],
@@ -98,7 +134,6 @@ def refit_plane(
             )
         )
     )
-    return PlaneRefit(cur, sigma, int(sel.sum()), dyaw)
 
 
 def _fine_profile(
