@@ -54,6 +54,26 @@ F64 = NDArray[np.float64]
 _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face plus margin
 
 
+def _deepest_alike(types: list[PalletType]) -> dict[tuple[str, str], float]:
+    """For each (type, face): the largest depth among the faces that look the same head-on
+    (same outline, pockets and solid raster at 2 mm)."""
+
+    def look(t: PalletType, f: str) -> tuple:
+        ft = t.faces[f]
+        s_edges = np.arange(-ft.width / 2, ft.width / 2 + 1e-9, 0.002)
+        h_edges = np.arange(0.0, ft.height + 1e-9, 0.002)
+        raster = np.round(ft.raster(s_edges, h_edges), 3)
+        return (round(ft.width, 4), round(ft.height, 4), raster.tobytes())
+
+    faces = [(t, f) for t in types for f in ("short", "long")]
+    looks = {(t.name, f): look(t, f) for t, f in faces}
+    deepest: dict[tuple, float] = {}
+    for t, f in faces:
+        key = looks[(t.name, f)]
+        deepest[key] = max(deepest.get(key, 0.0), t.face_depth(f))
+    return {(t.name, f): deepest[looks[(t.name, f)]] for t, f in faces}
+
+
 def _grid_rows(cell: float) -> int:
     """Rows of the evidence grid (``template.evidence_grid`` up to ``_GRID_H_MAX``)."""
     return max(1, int(np.ceil(_GRID_H_MAX / cell)))
@@ -103,17 +123,21 @@ class PalletDetector:
             t.faces[f] for t in self.pallet_types for f in ("short", "long") if t.faces[f].pockets
         ]
         self._types_by_name = {t.name: t for t in self.pallet_types}
+        self._depth_by_face = _deepest_alike(self.pallet_types)
         # Scoring kernels for every view level up front (~40 ms once per process and template
         # set): the first frames at a new viewing angle would otherwise each pay for theirs.
         tc = self.config.template
         prepare_kernels(self.templates, tc.cell_m, _grid_rows(tc.cell_m), tc.ignore_below_m)
 
     def _depth_of(self, d: Detection) -> float:
-        """Depth of the pallet behind a detected face (its size along the fork direction)."""
+        """Depth of the pallet behind a detected face (its size along the fork direction).
+
+        Types whose faces look the same head-on (EPAL and ISO 1200×1000 long faces) cannot
+        be told apart from the front, so the deepest of them bounds the body."""
         t = self._types_by_name.get(d.pallet_type)
         if t is None:
             return 0.8  # generic face: assume the shallower standard depth
-        return t.face_depth(d.face)
+        return self._depth_by_face.get((t.name, d.face), t.face_depth(d.face))
 
     # ------------------------------------------------------------------ public API
     def detect(self, frame: DepthFrame | PointCloudFrame) -> DetectionResult:
