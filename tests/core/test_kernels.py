@@ -162,3 +162,28 @@ def test_classified_grid_matches_numpy(monkeypatch):
     for x, y in ((a.solid, b.solid), (a.through, b.through), (a.behind_sum, b.behind_sum)):
         assert x.shape == y.shape and np.allclose(x, y, rtol=1e-5, atol=1e-6)
     assert np.allclose(a.behind_weight, b.behind_weight, rtol=1e-5, atol=1e-6)
+
+
+def test_check_parts_matches_numpy(monkeypatch):
+    from palletpose.catalogue import get_pallet_type
+    from palletpose.config import TemplateConfig
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(6)
+    cfg = TemplateConfig()
+    tmpls = [get_pallet_type(n).faces[f] for n in ("epal", "gma_block") for f in ("short", "long")]
+    views = [None, Tm.ViewSmear(0.02, 0.01, 1), Tm.ViewSmear(0.0, 0.05, -1)]
+    for trial in range(60):
+        solid = rng.uniform(0, 2, (20, 160)) * (rng.random((20, 160)) > 0.3)
+        through = rng.uniform(0, 2, (20, 160)) * (rng.random((20, 160)) > 0.5)
+        grid = Tm.EvidenceGrid(solid, through, -0.2, 0.01)
+        tmpl = tmpls[trial % len(tmpls)]
+        view = views[trial % 3]
+        s_c = float(rng.uniform(0.3, 1.1))
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        a = Tm.check_parts(grid, tmpl, s_c, cfg, view)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        b = Tm.check_parts(grid, tmpl, s_c, cfg, view)
+        assert a[2:] == b[2:], trial
+        for x, y in zip(a[0] + a[1], b[0] + b[1], strict=True):
+            assert (x is None and y is None) or abs(x - y) < 1e-12, trial

@@ -15,6 +15,7 @@ import numpy as np
 __all__ = [
     "HAVE_NUMBA",
     "band_select",
+    "check_parts",
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
@@ -450,6 +451,120 @@ if HAVE_NUMBA:
             Bd.reshape(nrow, ncol),
             Bw.reshape(nrow, ncol),
         )
+
+    @njit
+    def _part_fraction(S, B, K, g_s0, c, rs0, rs1, rh0, rh1, s_center, h_lo, want_through):
+        # pragma: no cover - compiled; see template._part_fraction
+        nrow = S.shape[0] - 1
+        ncol = S.shape[1] - 1
+        s0 = s_center + rs0 + c
+        s1 = s_center + rs1 - c
+        if s1 <= s0:
+            s0 = s_center + 0.5 * (rs0 + rs1)
+            s1 = s0
+        k0 = int(np.floor((s0 - g_s0) / c))
+        k1 = int(np.floor((s1 - g_s0) / c)) + 1
+        r0 = int(np.floor(max(rh0, h_lo) / c + 0.5))
+        r1 = int(np.floor(rh1 / c - 0.5)) + 1
+        if r1 <= r0:
+            r1 = r0 + 1
+        r0 = max(0, min(r0, nrow))
+        r1 = max(0, min(r1, nrow))
+        total = max(1, (k1 - k0) * (r1 - r0))
+        k0c = max(0, k0)
+        k1c = min(ncol, k1)
+        if k1c <= k0c or r1 <= r0:
+            return 0.0, 0.0
+        obs = (K[r1, k1c] - K[r0, k1c] - K[r1, k0c] + K[r0, k0c]) / total
+        ss = S[r1, k1c] - S[r0, k1c] - S[r1, k0c] + S[r0, k0c]
+        bs = B[r1, k1c] - B[r0, k1c] - B[r1, k0c] + B[r0, k0c]
+        tot = ss + bs
+        if tot <= 0:
+            return obs, 0.0
+        return obs, (bs if want_through else ss) / tot
+
+    @njit
+    def check_parts(
+        S,
+        B,
+        K,
+        g_s0,
+        cell,
+        pockets,
+        columns,
+        band_lo,
+        band_hi,
+        view,
+        s_center,
+        h_lo,
+        min_open,
+        min_solid,
+    ):  # pragma: no cover - compiled
+        """``template.check_parts`` on the grid's integral images: pocket and column shares
+        (NaN: not observed) and the first failure as (kind, index, value): kind 0 none,
+        1 pocket not open, 2 pocket's upper half not open, 3 column not solid, 4 no pocket
+        observed, 5 fewer than two columns observed. ``view`` is (ds, dh, side, used)."""
+        P = pockets.shape[0]
+        C = columns.shape[0]
+        pv = np.full(P, np.nan)
+        cv = np.full(C, np.nan)
+        kind = 0
+        idx = -1
+        value = np.nan
+        seen_p = 0
+        for i in range(P):
+            ps0, ps1, ph0, ph1 = pockets[i, 0], pockets[i, 1], pockets[i, 2], pockets[i, 3]
+            if view[3] > 0:
+                a = ps0 + (view[0] if view[2] > 0 else 0.0)
+                b = ps1 - (view[0] if view[2] < 0 else 0.0)
+                h0 = min(ph0 + view[1], ph1 - 0.02)
+                if b - a < 0.04:
+                    a = ps0
+                    b = ps1
+                ps0, ps1, ph0 = a, b, h0
+            obs, frac = _part_fraction(
+                S, B, K, g_s0, cell, ps0, ps1, ph0, ph1, s_center, h_lo, True
+            )
+            if obs < 0.3:
+                continue
+            seen_p += 1
+            pv[i] = frac
+            if frac < min_open and kind == 0:
+                kind, idx, value = 1, i, frac
+            uh0 = 0.5 * (max(ph0, h_lo) + ph1)
+            obs_u, frac_u = _part_fraction(
+                S, B, K, g_s0, cell, ps0, ps1, uh0, ph1, s_center, h_lo, True
+            )
+            if obs_u >= 0.3 and frac_u < min_open and kind == 0:
+                kind, idx, value = 2, i, frac_u
+        seen_c = 0
+        for i in range(C):
+            obs, frac = _part_fraction(
+                S,
+                B,
+                K,
+                g_s0,
+                cell,
+                columns[i, 0],
+                columns[i, 1],
+                band_lo,
+                band_hi,
+                s_center,
+                h_lo,
+                False,
+            )
+            if obs < 0.3:
+                continue
+            seen_c += 1
+            cv[i] = frac
+            if frac < min_solid and kind == 0:
+                kind, idx, value = 3, i, frac
+        if kind == 0:
+            if seen_p < 1:
+                kind, value = 4, float(seen_p)
+            elif seen_c < 2:
+                kind, value = 5, float(seen_c)
+        return pv, cv, kind, idx, value
 
     @njit
     def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled
@@ -906,4 +1021,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
-    refit_columns = None  # type: ignore[assignment]
+    refit_columns = check_parts = None  # type: ignore[assignment]

@@ -500,6 +500,8 @@ def check_parts(
 ) -> tuple[list[float | None], list[float | None], str, float | None, float | None]:
     """Pocket openness and column solidity; the first failure as (reason, value, threshold)."""
     h_lo = config.ignore_below_m
+    if _k.HAVE_NUMBA:
+        return _check_parts_compiled(grid, tmpl, s_center, config, view)
     pocket_vals: list[float | None] = []
     col_vals: list[float | None] = []
     fail: tuple[str, float | None, float | None] = ("", None, None)
@@ -553,6 +555,71 @@ def check_parts(
         elif seen_cols < 2:
             fail = ("fewer than two columns observed", float(seen_cols), 2.0)
     return pocket_vals, col_vals, fail[0], fail[1], fail[2]
+
+
+def _part_arrays(tmpl: FaceTemplate) -> tuple[F64, F64]:
+    hit = _PART_ARRAYS.get(id(tmpl))
+    if hit is None or hit[0] is not tmpl:
+        if len(_PART_ARRAYS) > 1024:
+            _PART_ARRAYS.clear()
+        pockets = np.array([(p.s0, p.s1, p.h0, p.h1) for p in tmpl.pockets], np.float64)
+        columns = np.array(tmpl.columns, np.float64)
+        hit = _PART_ARRAYS[id(tmpl)] = (tmpl, pockets.reshape(-1, 4), columns.reshape(-1, 2))
+    return hit[1], hit[2]
+
+
+# Pocket and column tables per template, keyed by id with the template kept alive.
+_PART_ARRAYS: dict[int, tuple[FaceTemplate, F64, F64]] = {}
+
+
+def _check_parts_compiled(
+    grid: EvidenceGrid,
+    tmpl: FaceTemplate,
+    s_center: float,
+    config: TemplateConfig,
+    view: ViewSmear | None,
+) -> tuple[list[float | None], list[float | None], str, float | None, float | None]:
+    pockets, columns = _part_arrays(tmpl)
+    S, B, K = grid.integrals
+    band_lo, band_hi = tmpl.pocket_band
+    v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
+    pv, cv, kind, i, value = _k.check_parts(
+        S,
+        B,
+        K,
+        float(grid.s0),
+        float(grid.cell),
+        pockets,
+        columns,
+        float(band_lo),
+        float(band_hi),
+        np.array(v, np.float64),
+        float(s_center),
+        float(config.ignore_below_m),
+        float(config.min_pocket_open),
+        float(config.min_column_solid),
+    )
+    pocket_vals = [None if np.isnan(x) else float(x) for x in pv]
+    col_vals = [None if np.isnan(x) else float(x) for x in cv]
+    if kind == 1:
+        return (
+            pocket_vals,
+            col_vals,
+            f"pocket {i + 1} is not open (seen-through share)",
+            float(value),
+            config.min_pocket_open,
+        )
+    if kind == 2:
+        reason = f"pocket {i + 1} is not open in its upper half (seen-through share)"
+        return pocket_vals, col_vals, reason, float(value), config.min_pocket_open
+    if kind == 3:
+        reason = f"column {i + 1} is not solid (solid share)"
+        return pocket_vals, col_vals, reason, float(value), config.min_column_solid
+    if kind == 4:
+        return pocket_vals, col_vals, "no pocket observed", float(value), 1.0
+    if kind == 5:
+        return pocket_vals, col_vals, "fewer than two columns observed", float(value), 2.0
+    return pocket_vals, col_vals, "", None, None
 
 
 def agreement_at(
