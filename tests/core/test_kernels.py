@@ -187,3 +187,17 @@ def test_check_parts_matches_numpy(monkeypatch):
         assert a[2:] == b[2:], trial
         for x, y in zip(a[0] + a[1], b[0] + b[1], strict=True):
             assert (x is None and y is None) or abs(x - y) < 1e-12, trial
+
+
+def test_clean_states_matches_numpy(monkeypatch):
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        st = rng.choice(np.array([-1, 0, 1], np.int8), size=int(rng.integers(0, 40)))
+        st = np.repeat(st, rng.integers(1, 5, size=len(st)))
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        a = Tm._clean_states(st, 3, 2, 6)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        b = Tm._clean_states(st, 3, 2, 6)
+        assert a.dtype == b.dtype and np.array_equal(a, b)

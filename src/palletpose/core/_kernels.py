@@ -16,6 +16,7 @@ __all__ = [
     "HAVE_NUMBA",
     "band_select",
     "check_parts",
+    "clean_states",
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
@@ -567,6 +568,42 @@ if HAVE_NUMBA:
         return pv, cv, kind, idx, value
 
     @njit
+    def clean_states(state, max_gap, max_rib, max_crack):  # pragma: no cover - compiled
+        """``template._clean_states``: four passes (gap, rib, crack, gap), each judging the
+        runs as they stood before it."""
+        st = state.copy()
+        n = len(st)
+        starts = np.empty(n + 1, np.int64)
+        for rule in range(4):
+            nr = 0
+            for k in range(n):
+                if k == 0 or st[k] != st[k - 1]:
+                    starts[nr] = k
+                    nr += 1
+            starts[nr] = n
+            if nr < 3:
+                continue
+            vals = np.empty(nr, np.int64)
+            for r in range(nr):
+                vals[r] = st[starts[r]]
+            for r in range(1, nr - 1):
+                left = vals[r - 1]
+                if left != vals[r + 1] or left == 0:
+                    continue
+                v = vals[r]
+                length = starts[r + 1] - starts[r]
+                if rule == 0 or rule == 3:
+                    ok = v == 0 and length <= max_gap
+                elif rule == 1:
+                    ok = v == 1 and left == -1 and length <= max_rib
+                else:
+                    ok = v == -1 and left == 1 and length <= max_crack
+                if ok:
+                    for k in range(starts[r], starts[r + 1]):
+                        st[k] = left
+        return st
+
+    @njit
     def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled
         """Agreement and coverage of a template at every shift k < nk, from rectangle sums
         on the integral images of known*occ (``Ia``) and known (``Ik``). Each box row is
@@ -1021,4 +1058,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
-    refit_columns = check_parts = None  # type: ignore[assignment]
+    refit_columns = check_parts = clean_states = None  # type: ignore[assignment]

@@ -905,6 +905,8 @@ def _clean_states(
     they stood before it: a run between two runs of one known state that is short enough
     takes their state.
     """
+    if _k.HAVE_NUMBA:
+        return _k.clean_states(np.ascontiguousarray(state), max_gap, max_rib, max_crack)
     st = state.copy()
     for rule in ("gap", "rib", "crack", "gap"):
         v, a, b = _run_arrays(st)
