@@ -922,7 +922,6 @@ if HAVE_NUMBA:
         origin,
         ref,
         sigma_floor,
-        max_samples,
         cos_max,
     ):  # pragma: no cover - compiled
         """``detector.polish_plane`` in one pass: (status, normal, offset, origin, sigma);
@@ -952,9 +951,6 @@ if HAVE_NUMBA:
             ):
                 idx[j] = i
                 j += 1
-        if cnt > max_samples:
-            step = int(np.ceil(cnt / max_samples))
-            idx = idx[::step].copy()
         M = len(idx)
         n = np.array([fn[0], fn[1]])
         off = foff

@@ -54,6 +54,16 @@ F64 = NDArray[np.float64]
 _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face plus margin
 
 
+def _settles_face(d: Detection) -> bool:
+    """A detection sure enough that planes inside its body need no examination."""
+    if d.score < _SETTLED_SCORE:
+        return False
+    nominal = d.diagnostics.get("nominal_width_m", d.face_width_m)
+    return not d.diagnostics.get("width_measured") or (
+        abs(d.face_width_m - nominal) <= _CATALOGUE_WIDTH_FIT_M
+    )
+
+
 def _deepest_alike(types: list[PalletType]) -> dict[tuple[str, str], float]:
     """For each (type, face): the largest depth among the faces that look the same head-on
     (same outline, pockets and solid raster at 2 mm)."""
@@ -82,7 +92,7 @@ def _grid_rows(cell: float) -> int:
 _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
 _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
-_POLISH_MAX_SAMPLES = 4000  # samples the plane polish works on
+_SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
@@ -190,10 +200,13 @@ class PalletDetector:
             in_cluster: list[Detection] = []
             for plane in planes:
                 members = idx_keep[plane.inliers]
-                if in_cluster:
+                settled = [d for d in in_cluster if _settles_face(d)]
+                if settled:
                     # Weaker planes of a cluster are mostly a detected pallet's own block
-                    # sides and inner rows; examining them again costs a full face.
-                    share = self._share_on_detected(lf, cent[members], in_cluster)
+                    # sides and inner rows; examining them again costs a full face. Only a
+                    # confident reading settles them: a doubtful one (a catalogue type whose
+                    # width misfits, a low score) leaves room for a better one on them.
+                    share = self._share_on_detected(lf, cent[members], settled)
                     if share >= _ON_DETECTED_SHARE:
                         rejected.append(
                             Rejection(
@@ -643,7 +656,6 @@ def polish_plane(
             np.asarray(face.origin_ab, dtype=np.float64),
             float(face.reference),
             float(sigma_floor),
-            _POLISH_MAX_SAMPLES,
             float(np.cos(np.radians(10.0))),
         )
         if status == 0:
@@ -659,13 +671,8 @@ def polish_plane(
         & (ev.s >= s_range[0] - 0.05)
         & (ev.s <= s_range[1] + 0.05)
     )
-    idx = np.flatnonzero(sub)
-    if len(idx) > _POLISH_MAX_SAMPLES:
-        # A plane and a noise level need a few thousand samples, not every pixel of a near
-        # face; the pose refit later uses them all. A regular stride keeps it deterministic.
-        idx = idx[:: int(np.ceil(len(idx) / _POLISH_MAX_SAMPLES))]
-    ev = ev.subset(idx)
-    t_model = t_model[idx] if np.ndim(t_model) else t_model
+    ev = ev.subset(sub)
+    t_model = t_model[sub] if np.ndim(t_model) else t_model
 
     def pick(e) -> NDArray[np.bool_]:
         return (
