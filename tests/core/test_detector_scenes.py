@@ -154,3 +154,24 @@ def test_z_up_cloud_is_reported_in_its_own_frame(detector):
     assert np.linalg.norm(det.face_center - gt_w) < 0.01
     assert abs(det.floor_normal @ np.array([0, 0, 1.0]) - 1) < 1e-3
     assert abs(det.yaw_deg - 10.0) < 0.5
+
+
+def test_inner_rows_of_a_detected_pallet_are_not_examined_again(detector):
+    # Seen at pallet height, an ISO pallet's long face shows its inner block rows through the
+    # pockets; they are planes of the same cluster, inside the detected body.
+    case = Case("iso_1200x1000", "long", 1.0, 0.2, 15, 0.15, 0.0)
+    frame = render_case(case, noise="ideal", seed=189)
+    result = detector.detect(frame.to_depth_frame(mount=False))
+    assert len(result.detections) == 1
+    assert match(result, frame.gt[0]) is not None
+    skipped = [r for r in result.rejected if r.reason.startswith("plane lies on a pallet")]
+    assert skipped and all(r.value >= r.threshold for r in skipped)
+
+
+def test_a_face_alike_bounds_the_body_by_the_deepest_type(detector):
+    # EPAL and ISO 1200×1000 long faces are identical head-on: a detection of either must
+    # not let the ISO pallet's extra 0.2 m of depth count as another pallet.
+    assert detector._depth_by_face[("epal", "long")] == pytest.approx(1.0)
+    assert detector._depth_by_face[("iso_1200x1000", "long")] == pytest.approx(1.0)
+    assert detector._depth_by_face[("epal", "short")] == pytest.approx(1.2)
+    assert detector._depth_by_face[("half_800x600", "short")] == pytest.approx(0.8)

@@ -52,6 +52,11 @@ __all__ = ["PalletDetector", "detect"]
 
 F64 = NDArray[np.float64]
 _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face plus margin
+_FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
+_CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
+_ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
+_SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
+_MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
 def _settles_face(d: Detection) -> bool:
@@ -87,13 +92,6 @@ def _deepest_alike(types: list[PalletType]) -> dict[tuple[str, str], float]:
 def _grid_rows(cell: float) -> int:
     """Rows of the evidence grid (``template.evidence_grid`` up to ``_GRID_H_MAX``)."""
     return max(1, int(np.ceil(_GRID_H_MAX / cell)))
-
-
-_FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
-_CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
-_ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
-_SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
-_MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
 class _Timer:
@@ -134,7 +132,7 @@ class PalletDetector:
         ]
         self._types_by_name = {t.name: t for t in self.pallet_types}
         self._depth_by_face = _deepest_alike(self.pallet_types)
-        # Scoring kernels for every view level up front (~40 ms once per process and template
+        # Scoring kernels for every view level up front (~0.2 s once per process and template
         # set): the first frames at a new viewing angle would otherwise each pay for theirs.
         tc = self.config.template
         prepare_kernels(self.templates, tc.cell_m, _grid_rows(tc.cell_m), tc.ignore_below_m)
