@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduce the numbers of the performance issue's closing note:
-#   bash benchmarks/run_all.sh [OUT_DIR]        (default benchmarks/results; ~25 min at ~50 ms/frame)
+#   bash benchmarks/run_all.sh [OUT_DIR]        (default benchmarks/results; ~20 min)
 #
 # 1. all presets, 200 frames, 3 runs (every float is the median of the runs), Open3D included
 # 2. the same with PALLETPOSE_NO_NUMBA=1 (one run)
