@@ -40,7 +40,10 @@ def demo(
         console.print(f"[red]error:[/red] {e}")
         raise typer.Exit(2) from None
     detector = PalletDetector(cfg)
-    result = detector.detect(frame.to_depth_frame(mount=mount))
+    depth_frame = frame.to_depth_frame(mount=mount)
+    # The first call in a process loads the compiled kernels; a stream pays that once.
+    first_ms = detector.detect(depth_frame).timings_ms["total"]
+    result = detector.detect(depth_frame)
     intr = frame.intrinsics
     console.print(
         f"[bold]palletpose demo[/bold]: simulated {sensor} frame {intr.width}×{intr.height}, "
@@ -104,7 +107,8 @@ def demo(
     console.print(table)
     stages = ", ".join(f"{k} {v:.1f}" for k, v in result.timings_ms.items() if k != "total")
     console.print(
-        f"detector time {result.timings_ms['total']:.1f} ms ({stages}); "
+        f"detector time {result.timings_ms['total']:.1f} ms per frame ({stages}; the first "
+        f"call took {first_ms:.0f} ms, loading compiled kernels); "
         f"{result.candidates} candidates, {len(result.rejected)} rejections, "
         f"{frame.decoys} decoy(s) in the scene"
     )
