@@ -1,9 +1,15 @@
 """Compiled inner loops (numba), used when numba is installed (``pip install 'palletpose[fast]'``).
 
-Each kernel fuses several numpy passes over the pixels into one loop; the numpy code paths
-in the stage modules compute the same values and remain the fallback. Set the environment
-variable ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or debugging).
-Kernels are compiled on first use and cached on disk by numba (``cache=True``).
+Each kernel fuses several numpy passes into one loop; the numpy code paths in the stage
+modules compute the same values and remain the fallback (``tests/core/test_kernels.py``
+compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or
+debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
+
+By stage: points ``sanitize_depth``; floor ``msac_costs``, ``refine_floor``; band
+``band_select``; face RANSAC ``face_line_ransac`` (``msac_line_costs``); evidence
+``gather_crossings``, ``face_thresholds``, ``polish_face`` (``em_face_line``),
+``ray_crossings``, ``evidence_grid``; template ``grid_integrals``, ``template_scores``,
+``rank_peaks``, ``check_parts``, ``clean_states``; pose ``refit_columns``, ``lateral_sse``.
 """
 
 from __future__ import annotations
@@ -454,8 +460,11 @@ if HAVE_NUMBA:
         )
 
     @njit
-    def _part_fraction(S, B, K, g_s0, c, rs0, rs1, rh0, rh1, s_center, h_lo, want_through):
-        # pragma: no cover - compiled; see template._part_fraction
+    def _part_fraction(
+        S, B, K, g_s0, c, rs0, rs1, rh0, rh1, s_center, h_lo, want_through
+    ):  # pragma: no cover - compiled
+        """(observed share, through or solid share) of a rectangle: ``template._part_fraction``
+        on integral images (S solid, B through, K observed)."""
         nrow = S.shape[0] - 1
         ncol = S.shape[1] - 1
         s0 = s_center + rs0 + c
