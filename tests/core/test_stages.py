@@ -329,3 +329,25 @@ def test_lateral_fit_recovers_a_submillimetre_shift():
     )
     assert off == pytest.approx(true_shift, abs=2e-4)
     assert n > 10000
+
+
+def test_template_kernels_are_built_up_front_for_every_view_level():
+    # PalletDetector() builds the scoring kernels of every quantized view level, so that no
+    # frame pays for building one (and a stream's time per frame does not depend on history).
+    from conftest import Case, render_case
+
+    from palletpose import PalletDetector
+    from palletpose.core import template as Tm
+
+    det = PalletDetector()
+    n_levels = len(Tm.view_levels())
+    assert n_levels == 91
+    before = len(Tm._KERNELS)
+    assert before >= n_levels * len({Tm._geometry_id(t) for t in det.templates})
+    for case in (
+        Case("epal", "short", 1.2, -0.3, 25.0, 1.2, 20.0),
+        Case("gma_block", "long", 3.0, 0.4, -30.0, 0.4, 5.0),
+    ):
+        frame = render_case(case, noise="default", seed=3)
+        assert det.detect(frame.to_depth_frame(mount=False)).detections
+    assert len(Tm._KERNELS) == before
