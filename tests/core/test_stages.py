@@ -334,8 +334,6 @@ def test_lateral_fit_recovers_a_submillimetre_shift():
 def test_template_kernels_are_built_up_front_for_every_view_level():
     # PalletDetector() builds the scoring kernels of every quantized view level, so that no
     # frame pays for building one (and a stream's time per frame does not depend on history).
-    from conftest import Case, render_case
-
     from palletpose import PalletDetector
     from palletpose.core import template as Tm
 
