@@ -33,6 +33,7 @@ __all__ = [
     "FaceTemplate",
     "PalletType",
     "block_pallet",
+    "cell_overlap",
     "get_pallet_type",
     "load_catalogue",
     "pallet_type_from_dict",
@@ -98,8 +99,8 @@ class FaceTemplate:
         h_edges = np.asarray(h_edges, dtype=np.float64)
         out = np.zeros((len(h_edges) - 1, len(s_edges) - 1))
         for r in self.solids:
-            fs = _overlap(s_edges, r.s0, r.s1)
-            fh = _overlap(h_edges, r.h0, r.h1)
+            fs = cell_overlap(s_edges, r.s0, r.s1)
+            fh = cell_overlap(h_edges, r.h0, r.h1)
             out += np.outer(fh, fs)
         # Overlapping rectangles (a block under a board) must not count twice.
         return np.clip(out, 0.0, 1.0)
@@ -177,7 +178,8 @@ class PalletType:
         return np.unique(np.round(np.concatenate(pts), 5), axis=0)
 
 
-def _overlap(edges: NDArray[np.float64], a: float, b: float) -> NDArray[np.float64]:
+def cell_overlap(edges: NDArray[np.float64], a: float, b: float) -> NDArray[np.float64]:
+    """Share of each cell between consecutive ``edges`` that lies within [a, b]."""
     lo = np.maximum(edges[:-1], a)
     hi = np.minimum(edges[1:], b)
     return np.clip(hi - lo, 0.0, None) / np.diff(edges)

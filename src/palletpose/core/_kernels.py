@@ -638,6 +638,33 @@ if HAVE_NUMBA:
         return ag, cov
 
     @njit
+    def _line_fit(ab, w, toward):  # pragma: no cover - compiled
+        """Weighted total-least-squares line (``face_plane.fit_line_lsq``)."""
+        ws = 0.0
+        ca = 0.0
+        cb = 0.0
+        for i in range(ab.shape[0]):
+            ws += w[i]
+            ca += w[i] * ab[i, 0]
+            cb += w[i] * ab[i, 1]
+        ca /= ws
+        cb /= ws
+        sxx = 0.0
+        syy = 0.0
+        sxy = 0.0
+        for i in range(ab.shape[0]):
+            da = ab[i, 0] - ca
+            db = ab[i, 1] - cb
+            sxx += w[i] * da * da
+            syy += w[i] * db * db
+            sxy += w[i] * da * db
+        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        n = np.array([-np.sin(theta), np.cos(theta)])
+        if n[0] * (toward[0] - ca) + n[1] * (toward[1] - cb) < 0:
+            n = -n
+        return n, -(n[0] * ca + n[1] * cb)
+
+    @njit
     def em_face_line(
         ab, n0, off0, sigma0, W, sigma_floor, toward, face_n, cos_max, iters
     ):  # pragma: no cover - compiled
@@ -674,28 +701,7 @@ if HAVE_NUMBA:
                 break
             pi = min(max(rs / nwin, 0.05), 0.95)
             new_sigma = max(np.sqrt(rdd / rs), sigma_floor)
-            ca = 0.0
-            cb = 0.0
-            for i in range(N):
-                ca += r[i] * ab[i, 0]
-                cb += r[i] * ab[i, 1]
-            ca /= rs
-            cb /= rs
-            sxx = 0.0
-            syy = 0.0
-            sxy = 0.0
-            for i in range(N):
-                if r[i] != 0.0:
-                    da = ab[i, 0] - ca
-                    db = ab[i, 1] - cb
-                    sxx += r[i] * da * da
-                    syy += r[i] * db * db
-                    sxy += r[i] * da * db
-            theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-            n2 = np.array([-np.sin(theta), np.cos(theta)])
-            if n2[0] * (toward[0] - ca) + n2[1] * (toward[1] - cb) < 0:
-                n2 = -n2
-            off2 = -(n2[0] * ca + n2[1] * cb)
+            n2, off2 = _line_fit(ab, r, toward)  # samples outside the window weigh 0
             if n2[0] * face_n[0] + n2[1] * face_n[1] < cos_max:
                 break  # a different surface took over
             moved = abs(off2 - off) + abs(n2[0] * n[1] - n2[1] * n[0])
@@ -706,33 +712,6 @@ if HAVE_NUMBA:
             if moved < 1e-5 and settled:
                 break
         return n, off, sigma
-
-    @njit
-    def _line_fit(ab, w, toward):  # pragma: no cover - compiled
-        """Weighted total-least-squares line (``face_plane.fit_line_lsq``)."""
-        ws = 0.0
-        ca = 0.0
-        cb = 0.0
-        for i in range(ab.shape[0]):
-            ws += w[i]
-            ca += w[i] * ab[i, 0]
-            cb += w[i] * ab[i, 1]
-        ca /= ws
-        cb /= ws
-        sxx = 0.0
-        syy = 0.0
-        sxy = 0.0
-        for i in range(ab.shape[0]):
-            da = ab[i, 0] - ca
-            db = ab[i, 1] - cb
-            sxx += w[i] * da * da
-            syy += w[i] * db * db
-            sxy += w[i] * da * db
-        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        n = np.array([-np.sin(theta), np.cos(theta)])
-        if n[0] * (toward[0] - ca) + n[1] * (toward[1] - cb) < 0:
-            n = -n
-        return n, -(n[0] * ca + n[1] * cb)
 
     @njit
     def face_line_ransac(ab, thr, ii, jj, vp, cos_gate, min_len, min_inliers):  # pragma: no cover
@@ -938,7 +917,9 @@ if HAVE_NUMBA:
         2: with the origin moved onto the final plane."""
         W = 3.0 * t_med
         N = len(s)
-        cnt = 0
+        # The samples that can matter (a margin covers the plane's small moves).
+        idx = np.empty(N, np.int64)
+        M = 0
         for i in range(N):
             if (
                 abs(dist[i]) <= W + 0.05
@@ -947,20 +928,9 @@ if HAVE_NUMBA:
                 and s[i] >= s0 - 0.05
                 and s[i] <= s1 + 0.05
             ):
-                cnt += 1
-        idx = np.empty(cnt, np.int64)
-        j = 0
-        for i in range(N):
-            if (
-                abs(dist[i]) <= W + 0.05
-                and h[i] >= h_lo - 0.03
-                and h[i] <= h_max + 0.03
-                and s[i] >= s0 - 0.05
-                and s[i] <= s1 + 0.05
-            ):
-                idx[j] = i
-                j += 1
-        M = len(idx)
+                idx[M] = i
+                M += 1
+        idx = idx[:M]
         n = np.array([fn[0], fn[1]])
         off = foff
         org = np.array([origin[0], origin[1]])

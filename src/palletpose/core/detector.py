@@ -240,14 +240,8 @@ class PalletDetector:
         pts = lf.from_level(cent_level.astype(np.float64))
         on = np.zeros(len(pts), dtype=bool)
         for d in dets:
-            T_pc = np.linalg.inv(d.T_camera_pallet)
-            p = pts @ T_pc[:3, :3].T + T_pc[:3, 3]
-            on |= (
-                (p[:, 0] > -0.05)
-                & (p[:, 0] < self._depth_of(d) + 0.05)
-                & (np.abs(p[:, 1]) < d.face_width_m / 2 + 0.05)
-                & (np.abs(p[:, 2]) < 0.2)  # the origin is mid height of the face
-            )
+            # From 5 cm in front of the face: the face's own voxels belong to it too.
+            on |= _in_body(pts, d, self._depth_of(d), front=-0.05)
         return float(on.mean()) if len(on) else 0.0
 
     # ------------------------------------------------------------------ stages per face
@@ -306,7 +300,7 @@ class PalletDetector:
                 t_med,
             )
             ev = ev.recross(vp_level, face)
-            t_solid = np.full(len(ev.dist), tc.solid_sigma * sigma, dtype=np.float32)
+            t_solid = np.float32(tc.solid_sigma * sigma)  # the solid band, one width per face
             grid = classified_grid(
                 ev, sigma, tc.missing_through_weight, s_lo, s_hi, _GRID_H_MAX, tc.cell_m
             )
@@ -419,7 +413,7 @@ class PalletDetector:
         ev,
         face: FaceFrame,
         m: TemplateMatch,
-        t_solid: NDArray,
+        t_solid: float | np.float32,
         vp_level: F64,
         lf: LevelFrame,
         plane: FacePlane,
@@ -630,6 +624,8 @@ def polish_plane(
     quantized depth cannot collapse it onto one disparity level.
     """
     cur = face
+    if np.ndim(t_model) == 0:
+        t_model = np.full(len(ev.s), float(t_model))
     if t_med is None:
         t_med = float(np.median(t_model)) if len(t_model) else 0.02
     bin_w = max(0.002, t_med / 8.0)
@@ -641,7 +637,7 @@ def polish_plane(
             ev.dist,
             np.ascontiguousarray(ev.level),
             ev.missing if ev.missing is not None else np.zeros(len(ev.s), dtype=bool),
-            np.broadcast_to(np.asarray(t_model, dtype=np.float64), ev.s.shape).copy(),
+            np.ascontiguousarray(t_model, dtype=np.float64),
             t_med,
             np.arange(-t_med, t_med + bin_w, bin_w),
             float(h_lo),
@@ -888,6 +884,20 @@ def _suppress_overlapping(dets: list[Detection]) -> list[Detection]:
     return [d for d in dets if any(d is k for k in keep)]
 
 
+def _in_body(pts: F64, d: Detection, depth: float, front: float) -> NDArray[np.bool_]:
+    """Which camera-frame points lie in the box of detection ``d``'s pallet: from ``front``
+    behind its face to ``depth`` + 5 cm, its width + 5 cm each side, 0.2 m about its
+    mid-height origin."""
+    T_pc = np.linalg.inv(d.T_camera_pallet)
+    p = pts @ T_pc[:3, :3].T + T_pc[:3, 3]
+    return (
+        (p[:, 0] > front)
+        & (p[:, 0] < depth + 0.05)
+        & (np.abs(p[:, 1]) < d.face_width_m / 2 + 0.05)
+        & (np.abs(p[:, 2]) < 0.2)
+    )
+
+
 def _suppress_inside(dets: list[Detection], depth_of) -> list[Detection]:
     """Drop faces that lie inside another detected pallet's body.
 
@@ -899,17 +909,9 @@ def _suppress_inside(dets: list[Detection], depth_of) -> list[Detection]:
 
     def inside(b: Detection, a: Detection) -> bool:
         """Whether b's face (its centre, or most of its front edge) lies in a's body."""
-        T_pc = np.linalg.inv(a.T_camera_pallet)
         y_b = b.T_camera_pallet[:3, 1]
         ts = np.linspace(-0.4, 0.4, 5) * b.face_width_m
-        pts = b.face_center + ts[:, None] * y_b
-        p = pts @ T_pc[:3, :3].T + T_pc[:3, 3]
-        hit = (
-            (p[:, 0] > 0.03)
-            & (p[:, 0] < depth_of(a) + 0.05)
-            & (np.abs(p[:, 1]) < a.face_width_m / 2 + 0.05)
-            & (np.abs(p[:, 2]) < 0.2)
-        )
+        hit = _in_body(b.face_center + ts[:, None] * y_b, a, depth_of(a), front=0.03)
         return bool(hit[2]) or int(hit.sum()) >= 3
 
     def quality(d: Detection) -> float:

@@ -56,7 +56,7 @@ def refit_plane(
     face: FaceFrame,
     tmpl: FaceTemplate,
     s_center: float,
-    t_solid: NDArray,
+    t_solid: float,
     viewpoint: F64,
     h_lo: float,
     config: PoseConfig,
@@ -70,8 +70,7 @@ def refit_plane(
     cur = face
     sel = None
     sigma = float("nan")
-    t_scalar = np.ndim(t_solid) == 0 or (len(t_solid) and np.all(t_solid == t_solid[0]))
-    if _k.HAVE_NUMBA and t_scalar and len(ev.s) and ev.level.flags.c_contiguous:
+    if _k.HAVE_NUMBA and len(ev.s) and ev.level.flags.c_contiguous:
         margin = 0.01
         cols = np.array(
             [
@@ -92,7 +91,7 @@ def refit_plane(
             float(face.reference),
             cols,
             float(s_center),
-            float(np.ravel(t_solid)[0]),
+            float(t_solid),
             float(h_lo),
             float(tmpl.height - 0.005),
             config.iterations,

@@ -19,7 +19,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from palletpose.catalogue import FaceRect, FaceTemplate
+from palletpose.catalogue import FaceRect, FaceTemplate, cell_overlap
 from palletpose.config import TemplateConfig
 from palletpose.core import _kernels as _k
 
@@ -445,15 +445,8 @@ def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float,
                 (p.s0, p.s0 + ds, p.h0, p.h1) if side > 0 else (p.s1 - ds, p.s1, p.h0, p.h1)
             )
     for s0, s1, h0, h1 in bands:
-        np.maximum(
-            m, np.outer(_cell_overlap(h_edges, h0, h1), _cell_overlap(s_edges, s0, s1)), out=m
-        )
+        np.maximum(m, np.outer(cell_overlap(h_edges, h0, h1), cell_overlap(s_edges, s0, s1)), out=m)
     return (m > 0.3).astype(np.float64)
-
-
-def _cell_overlap(edges: F64, a: float, b: float) -> F64:
-    """Share of each cell between consecutive ``edges`` that lies within [a, b]."""
-    return np.clip(np.minimum(edges[1:], b) - np.maximum(edges[:-1], a), 0.0, None) / np.diff(edges)
 
 
 def _part_fraction(
@@ -504,7 +497,7 @@ def check_parts(
         return _check_parts_compiled(grid, tmpl, s_center, config, view)
     pocket_vals: list[float | None] = []
     col_vals: list[float | None] = []
-    fail: tuple[str, float | None, float | None] = ("", None, None)
+    fail: tuple[int, int, float] = (0, -1, float("nan"))  # (kind, part, value): _part_failure
     seen_pockets = 0
     for i, p in enumerate(tmpl.pockets):
         if view is not None:
@@ -522,21 +515,13 @@ def check_parts(
         seen_pockets += 1
         pocket_vals.append(frac)
         if frac < config.min_pocket_open and not fail[0]:
-            fail = (
-                f"pocket {i + 1} is not open (seen-through share)",
-                frac,
-                config.min_pocket_open,
-            )
+            fail = (1, i, frac)
         # The upper half on its own: a pocket shorter than the template's (a deck board where
         # the opening should be) must not pass on the strength of its open lower part.
         upper = FaceRect(p.s0, p.s1, 0.5 * (max(p.h0, h_lo) + p.h1), p.h1)
         obs_u, frac_u = _part_fraction(grid, upper, s_center, h_lo, "through")
         if obs_u >= 0.3 and frac_u < config.min_pocket_open and not fail[0]:
-            fail = (
-                f"pocket {i + 1} is not open in its upper half (seen-through share)",
-                frac_u,
-                config.min_pocket_open,
-            )
+            fail = (2, i, frac_u)
     band_lo, band_hi = tmpl.pocket_band
     seen_cols = 0
     for i, (a, b) in enumerate(tmpl.columns):
@@ -548,13 +533,34 @@ def check_parts(
         seen_cols += 1
         col_vals.append(frac)
         if frac < config.min_column_solid and not fail[0]:
-            fail = (f"column {i + 1} is not solid (solid share)", frac, config.min_column_solid)
+            fail = (3, i, frac)
     if not fail[0]:
         if seen_pockets < 1:
-            fail = ("no pocket observed", float(seen_pockets), 1.0)
+            fail = (4, -1, float(seen_pockets))
         elif seen_cols < 2:
-            fail = ("fewer than two columns observed", float(seen_cols), 2.0)
-    return pocket_vals, col_vals, fail[0], fail[1], fail[2]
+            fail = (5, -1, float(seen_cols))
+    return pocket_vals, col_vals, *_part_failure(*fail, config)
+
+
+def _part_failure(
+    kind: int, i: int, value: float, config: TemplateConfig
+) -> tuple[str, float | None, float | None]:
+    """(reason, value, threshold) of a part check's first failure; kind 0: none, 1 pocket not
+    open, 2 its upper half not open, 3 column not solid, 4 no pocket observed, 5 fewer than
+    two columns observed (``_kernels.check_parts`` uses the same codes)."""
+    if kind == 1:
+        reason = f"pocket {i + 1} is not open (seen-through share)"
+        return reason, float(value), config.min_pocket_open
+    if kind == 2:
+        reason = f"pocket {i + 1} is not open in its upper half (seen-through share)"
+        return reason, float(value), config.min_pocket_open
+    if kind == 3:
+        return f"column {i + 1} is not solid (solid share)", float(value), config.min_column_solid
+    if kind == 4:
+        return "no pocket observed", float(value), 1.0
+    if kind == 5:
+        return "fewer than two columns observed", float(value), 2.0
+    return "", None, None
 
 
 def _part_arrays(tmpl: FaceTemplate) -> tuple[F64, F64]:
@@ -601,25 +607,7 @@ def _check_parts_compiled(
     )
     pocket_vals = [None if np.isnan(x) else float(x) for x in pv]
     col_vals = [None if np.isnan(x) else float(x) for x in cv]
-    if kind == 1:
-        return (
-            pocket_vals,
-            col_vals,
-            f"pocket {i + 1} is not open (seen-through share)",
-            float(value),
-            config.min_pocket_open,
-        )
-    if kind == 2:
-        reason = f"pocket {i + 1} is not open in its upper half (seen-through share)"
-        return pocket_vals, col_vals, reason, float(value), config.min_pocket_open
-    if kind == 3:
-        reason = f"column {i + 1} is not solid (solid share)"
-        return pocket_vals, col_vals, reason, float(value), config.min_column_solid
-    if kind == 4:
-        return pocket_vals, col_vals, "no pocket observed", float(value), 1.0
-    if kind == 5:
-        return pocket_vals, col_vals, "fewer than two columns observed", float(value), 2.0
-    return pocket_vals, col_vals, "", None, None
+    return pocket_vals, col_vals, *_part_failure(int(kind), int(i), float(value), config)
 
 
 def agreement_at(
