@@ -106,9 +106,12 @@ def demo(
             )
     console.print(table)
     stages = ", ".join(f"{k} {v:.1f}" for k, v in result.timings_ms.items() if k != "total")
+    from palletpose.core._kernels import HAVE_NUMBA
+
+    loading = ", loading compiled kernels" if HAVE_NUMBA else ""
     console.print(
         f"detector time {result.timings_ms['total']:.1f} ms per frame ({stages}; the first "
-        f"call took {first_ms:.0f} ms, loading compiled kernels); "
+        f"call took {first_ms:.0f} ms{loading}); "
         f"{result.candidates} candidates, {len(result.rejected)} rejections, "
         f"{frame.decoys} decoy(s) in the scene"
     )
