@@ -201,3 +201,60 @@ def test_clean_states_matches_numpy(monkeypatch):
         monkeypatch.setattr(K, "HAVE_NUMBA", False)
         b = Tm._clean_states(st, 3, 2, 6)
         assert a.dtype == b.dtype and np.array_equal(a, b)
+
+
+def test_match_templates_matches_numpy(monkeypatch):
+    """One compiled call scores every distinct kernel; the matches equal the numpy path's."""
+    from palletpose.catalogue import get_pallet_type
+    from palletpose.config import TemplateConfig
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(7)
+    cfg = TemplateConfig()
+    names = ("epal", "iso_1200x1000", "gma_block")
+    tmpls = [get_pallet_type(n).faces[f] for n in names for f in ("short", "long")]
+    # A pallet-like grid: solid columns with open pockets, plus noise; and pure noise.
+    for trial in range(20):
+        solid = rng.uniform(0, 1, (20, 180)) * (rng.random((20, 180)) > 0.6)
+        through = rng.uniform(0, 1, (20, 180)) * (rng.random((20, 180)) > 0.6)
+        if trial % 2 == 0:
+            c0 = int(rng.integers(10, 50))
+            for a, b in ((0, 10), (55, 70), (115, 125)):
+                solid[:, c0 + a : c0 + b] += 2.0
+            through[3:9, c0 + 10 : c0 + 55] += 2.0
+            through[3:9, c0 + 70 : c0 + 115] += 2.0
+        view = Tm.ViewSmear(0.01, 0.02, 1) if trial % 3 else None
+        out = []
+        for numba in (True, False):
+            monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+            grid = Tm.EvidenceGrid(solid, through, -0.3, 0.01)  # fresh: integrals are cached
+            acc, rej = Tm.match_templates(grid, tmpls, cfg, view=view)
+            out.append(
+                [
+                    (m.template.pallet_type, m.template.face, m.s_center, m.reason, m.agreement)
+                    for m in acc + rej
+                ]
+            )
+        assert out[0] and [m[:4] for m in out[0]] == [m[:4] for m in out[1]], trial
+        assert np.allclose([m[4] for m in out[0]], [m[4] for m in out[1]], rtol=0, atol=1e-12)
+
+
+def test_em_face_line_matches_numpy(monkeypatch):
+    """The EM polish (which skips the exponential where a sample's responsibility is exactly
+    one) equals the numpy rounds."""
+    from palletpose.core.detector import _em_face_line
+
+    rng = np.random.default_rng(8)
+    for trial in range(10):
+        n = 4000
+        a = rng.uniform(-0.6, 0.6, n)
+        depth = np.where(rng.random(n) < 0.7, rng.normal(0, 0.004, n), rng.uniform(0, 0.1, n))
+        ab = np.column_stack([a, 2.0 + depth + 0.002 * trial])
+        normal = np.array([0.0, -1.0])
+        args = (ab, normal, 2.0, 0.01, 0.06, 0.001, np.zeros(2), normal, np.cos(np.radians(10)))
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        n1, o1, s1 = _em_face_line(*args)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        n2, o2, s2 = _em_face_line(*args)
+        assert np.allclose(n1, n2, atol=1e-12) and abs(o1 - o2) < 1e-12 and abs(s1 - s2) < 1e-12
+        assert abs(o1 - 2.0 - 0.002 * trial) < 0.002  # the face, not the background behind it

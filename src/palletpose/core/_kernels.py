@@ -8,8 +8,9 @@ debugging). Kernels are compiled on first use and cached on disk by numba (``cac
 By stage: points ``sanitize_depth``; floor ``msac_costs``, ``refine_floor``; band
 ``band_select``; face RANSAC ``face_line_ransac`` (``msac_line_costs``); evidence
 ``gather_crossings``, ``face_thresholds``, ``polish_face`` (``em_face_line``),
-``ray_crossings``, ``evidence_grid``; template ``grid_integrals``, ``template_scores``,
-``rank_peaks``, ``check_parts``, ``clean_states``; pose ``refit_columns``, ``lateral_sse``.
+``ray_crossings``, ``evidence_grid``; template ``grid_integrals``, ``score_templates``
+(``template_scores``, ``rank_peaks``), ``check_parts``, ``clean_states``; pose
+``refit_columns``, ``lateral_sse``.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ __all__ = [
     "refine_floor",
     "refit_columns",
     "sanitize_depth",
+    "score_templates",
     "template_scores",
 ]
 
@@ -638,6 +640,37 @@ if HAVE_NUMBA:
         return ag, cov
 
     @njit
+    def score_templates(
+        Ia, Ik, boxes, vals, starts, widths, totals, ncol, min_cov, radius, count
+    ):  # pragma: no cover - compiled
+        """``template_scores`` and ``rank_peaks`` for every kernel of a packed table (rows
+        ``starts[u]:starts[u + 1]``): offsets per kernel, and agreement, coverage, rank and
+        peaks as rows (rank -inf and peak -1 past a kernel's offsets)."""
+        U = len(widths)
+        nks = np.empty(U, np.int64)
+        nmax = 0
+        for u in range(U):
+            nks[u] = ncol - widths[u] + 1
+            nmax = max(nmax, nks[u])
+        AG = np.zeros((U, nmax))
+        COV = np.zeros((U, nmax))
+        RANK = np.full((U, nmax), -np.inf)
+        PEAKS = np.full((U, count), -1, np.int64)
+        for u in range(U):
+            nk = nks[u]
+            if nk <= 0:
+                continue
+            b = np.ascontiguousarray(boxes[starts[u] : starts[u + 1]])
+            v = np.ascontiguousarray(vals[starts[u] : starts[u + 1]])
+            ag, cov = template_scores(Ia, Ik, b, v, nk, totals[u])
+            rank, peaks = rank_peaks(ag, cov, min_cov, radius, count)
+            AG[u, :nk] = ag
+            COV[u, :nk] = cov
+            RANK[u, :nk] = rank
+            PEAKS[u] = peaks
+        return nks, AG, COV, RANK, PEAKS
+
+    @njit
     def _line_fit(ab, w, toward):  # pragma: no cover - compiled
         """Weighted total-least-squares line (``face_plane.fit_line_lsq``)."""
         ws = 0.0
@@ -692,9 +725,15 @@ if HAVE_NUMBA:
                 r[i] = 0.0
                 di = d[i]
                 if abs(di) <= W:
-                    g = pi * np.exp(-0.5 * (di / sigma) ** 2) * norm / sigma
-                    bg = (1.0 - pi) / W if di < 0 else 0.0
-                    r[i] = g / (g + bg + 1e-300)
+                    u = di / sigma
+                    if di >= 0 and u * u <= 1200.0:
+                        # In front of the plane the background has no mass: g / (g + 1e-300)
+                        # is exactly 1 while g > ~1e-280 (here g > 1e-262).
+                        r[i] = 1.0
+                    else:
+                        g = pi * np.exp(-0.5 * u * u) * norm / sigma
+                        bg = (1.0 - pi) / W if di < 0 else 0.0
+                        r[i] = g / (g + bg + 1e-300)
                     rs += r[i]
                     rdd += r[i] * di * di
             if rs < 10:
@@ -1034,3 +1073,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
+    score_templates = None  # type: ignore[assignment]

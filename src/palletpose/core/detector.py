@@ -795,20 +795,13 @@ def _widest_opening(grid) -> float:
         col_solid |= (S > B) & (S > 0.25)
     if not col_open.any() or not col_solid.any():
         return 0.0
-    solid_idx = np.flatnonzero(col_solid)
-    best = 0
-    k, n = 0, len(col_open)
-    while k < n:
-        if not col_open[k]:
-            k += 1
-            continue
-        j = k
-        while j < n and col_open[j]:
-            j += 1
-        if solid_idx[0] < k and solid_idx[-1] >= j:
-            best = max(best, j - k)
-        k = j
-    return best * c
+    n = len(col_solid)
+    first, last = int(np.argmax(col_solid)), n - 1 - int(np.argmax(col_solid[::-1]))
+    # Runs of open columns [start, end) with a solid column left of start and at or after end.
+    step = np.diff(np.concatenate(([0], col_open.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
+    flanked = (starts > first) & (ends <= last)
+    return float((ends - starts)[flanked].max()) * c if flanked.any() else 0.0
 
 
 def _widest_pocket_gap(s: NDArray, h: NDArray) -> float:

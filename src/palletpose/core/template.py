@@ -377,9 +377,41 @@ def _kernel_at(
     return hit
 
 
+@dataclass(frozen=True)
+class _PackedKernels:
+    """The distinct kernels of a template list in flat tables, for one compiled scoring call:
+    rectangles of kernel u are rows ``starts[u]:starts[u + 1]`` of ``boxes`` and ``vals``."""
+
+    unique_of: list[int]  # template index -> distinct kernel index
+    boxes: NDArray[np.int64]
+    vals: F64
+    starts: NDArray[np.int64]
+    widths: NDArray[np.int64]
+    totals: F64
+
+
+def _pack(kernels: list[_Kernel]) -> _PackedKernels:
+    first: dict[int, int] = {}
+    unique: list[_Kernel] = []
+    for kern in kernels:
+        if id(kern) not in first:
+            first[id(kern)] = len(unique)
+            unique.append(kern)
+    return _PackedKernels(
+        [first[id(k)] for k in kernels],
+        np.ascontiguousarray(np.concatenate([k.boxes for k in unique]).reshape(-1, 5)),
+        np.ascontiguousarray(np.concatenate([k.vals for k in unique])),
+        np.cumsum([0] + [len(k.vals) for k in unique]).astype(np.int64),
+        np.array([k.width_cells for k in unique], dtype=np.int64),
+        np.array([k.total for k in unique], dtype=np.float64),
+    )
+
+
 # The kernels of a whole template list for one grid shape and view level, in one lookup.
 # The templates live in the value, so their ids cannot be reused while it does.
-_LIST_KERNELS: dict[tuple, tuple[tuple[FaceTemplate, ...], list[_Kernel]]] = {}
+_LIST_KERNELS: dict[
+    tuple, tuple[tuple[FaceTemplate, ...], list[_Kernel], _PackedKernels | None]
+] = {}
 
 
 def _kernels_of(
@@ -393,9 +425,31 @@ def _kernels_of(
     key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
     hit = _LIST_KERNELS.get(key)
     if hit is None:
-        kernels = [_kernel_at(t, cell, nrow, ignore_below, q) for t in templates]
-        hit = _LIST_KERNELS[key] = (tuple(templates), kernels)
+        hit = _LIST_KERNELS[key] = _list_entry(templates, cell, nrow, ignore_below, q)
     return hit[1]
+
+
+def _packed_of(
+    templates: list[FaceTemplate],
+    cell: float,
+    nrow: int,
+    ignore_below: float,
+    view: ViewSmear | None,
+) -> tuple[list[_Kernel], _PackedKernels | None]:
+    """:func:`_kernels_of` and their packed table (None when a list has no templates)."""
+    q = view.quantized(cell) if view is not None else (0, 0, 1)
+    key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
+    hit = _LIST_KERNELS.get(key)
+    if hit is None:
+        hit = _LIST_KERNELS[key] = _list_entry(templates, cell, nrow, ignore_below, q)
+    return hit[1], hit[2]
+
+
+def _list_entry(
+    templates: list[FaceTemplate], cell: float, nrow: int, ignore_below: float, q: tuple
+) -> tuple[tuple[FaceTemplate, ...], list[_Kernel], _PackedKernels | None]:
+    kernels = [_kernel_at(t, cell, nrow, ignore_below, q) for t in templates]
+    return tuple(templates), kernels, _pack(kernels) if kernels else None
 
 
 def _clear_template_caches() -> None:
@@ -425,8 +479,7 @@ def prepare_kernels(
     for q in view_levels():
         key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
         if key not in _LIST_KERNELS:
-            kernels = [_kernel_at(t, cell, nrow, ignore_below, q) for t in templates]
-            _LIST_KERNELS[key] = (tuple(templates), kernels)
+            _LIST_KERNELS[key] = _list_entry(templates, cell, nrow, ignore_below, q)
     return len(_KERNELS)
 
 
@@ -787,23 +840,41 @@ def match_templates(
     pad = max((int(np.ceil(t.width / grid.cell - 1e-9)) for t in templates), default=0)
     integrals = _grid_integrals(grid, nrow, pad)
     ncol = grid.solid.shape[1] + 2 * pad
-    seen: dict[int, tuple[F64, F64]] = {}
     radius = max(2, round(0.05 / grid.cell))
-    kernels = _kernels_of(templates, grid.cell, nrow, config.ignore_below_m, view)
-    for ti, kern in enumerate(kernels):
+    kernels, packed = _packed_of(templates, grid.cell, nrow, config.ignore_below_m, view)
+    if _k.HAVE_NUMBA and packed is not None:
+        # Every distinct kernel scored and ranked in one compiled call.
+        I_a, I_k = integrals
+        nks, AG, COV, RANK, PEAKS = _k.score_templates(
+            I_a.integral,
+            I_k.integral,
+            packed.boxes,
+            packed.vals,
+            packed.starts,
+            packed.widths,
+            packed.totals,
+            ncol,
+            float(config.min_coverage),
+            radius,
+            6,
+        )
+        for ti, u in enumerate(packed.unique_of):
+            nk = max(int(nks[u]), 0)
+            ag, cov, rank = AG[u, :nk], COV[u, :nk], RANK[u, :nk]
+            per_t.append((ag, cov))
+            for k in PEAKS[u].tolist():
+                if k >= 0:
+                    cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
+    seen: dict[int, tuple[F64, F64]] = {}
+    for ti, kern in enumerate(kernels if not (_k.HAVE_NUMBA and packed is not None) else []):
         if id(kern) not in seen:  # identical faces of different types share their scores
             seen[id(kern)] = _scores(integrals, ncol, kern)
         ag, cov = seen[id(kern)]
         per_t.append((ag, cov))
         # Rank with the unobserved share counted as chance (0.5): a template that hangs out of
         # the view explains less than one that is seen whole.
-        if _k.HAVE_NUMBA:
-            rank, peaks = _k.rank_peaks(ag, cov, float(config.min_coverage), radius, 6)
-            ks = [int(k) for k in peaks if k >= 0]
-        else:
-            rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
-            ks = _peaks(rank, radius=radius, count=6)
-        for k in ks:
+        rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
+        for k in _peaks(rank, radius=radius, count=6):
             cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
     cands.sort(key=lambda x: -x[0])
     accepted: list[TemplateMatch] = []
