@@ -258,3 +258,21 @@ def test_em_face_line_matches_numpy(monkeypatch):
         n2, o2, s2 = _em_face_line(*args)
         assert np.allclose(n1, n2, atol=1e-12) and abs(o1 - o2) < 1e-12 and abs(s1 - s2) < 1e-12
         assert abs(o1 - 2.0 - 0.002 * trial) < 0.002  # the face, not the background behind it
+
+
+def test_knn_mean_distances_equal_the_kd_tree():
+    """The sweep's mean neighbour distances are a k-d tree's, bit for bit (so the outlier
+    mask is the same), for surfaces, blobs, duplicates and several k."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(9)
+    face = np.column_stack(
+        [rng.uniform(0, 1.2, 600), rng.normal(2.0, 0.003, 600), rng.uniform(0, 0.15, 600)]
+    )
+    blob = rng.normal(0, 0.05, (300, 3))
+    dup = np.repeat(rng.uniform(0, 1, (40, 3)), 3, axis=0)
+    for pts in (face, blob, dup, np.vstack([face, blob + np.array([0.5, 2.2, 0.1])])):
+        for k in (3, 8, 13):
+            got = K.knn_mean_distances(np.ascontiguousarray(pts, dtype=np.float64), k)
+            want = cKDTree(pts).query(pts, k=k + 1)[0][:, 1:].mean(axis=1)
+            assert np.array_equal(got, want), (len(pts), k)

@@ -6,11 +6,11 @@ compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for compari
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
 By stage: points ``sanitize_depth``; floor ``msac_costs``, ``refine_floor``; band
-``band_select``; face RANSAC ``face_line_ransac`` (``msac_line_costs``); evidence
-``gather_crossings``, ``face_thresholds``, ``polish_face`` (``em_face_line``),
-``ray_crossings``, ``evidence_grid``; template ``grid_integrals``, ``score_templates``
-(``template_scores``, ``rank_peaks``), ``check_parts``, ``clean_states``; pose
-``refit_columns``, ``lateral_sse``.
+``band_select``; outliers ``knn_mean_distances``; face RANSAC ``face_line_ransac``
+(``msac_line_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
+(``em_face_line``), ``ray_crossings``, ``evidence_grid``; template ``grid_integrals``,
+``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``, ``clean_states``;
+pose ``refit_columns``, ``lateral_sse``.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ __all__ = [
     "face_thresholds",
     "gather_crossings",
     "grid_integrals",
+    "knn_mean_distances",
     "lateral_sse",
     "msac_costs",
     "msac_line_costs",
@@ -1067,10 +1068,96 @@ if HAVE_NUMBA:
         n2, off2, sig2 = em_face_line(ab_all, n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6)
         return 2, n2, off2, org, sig2
 
+    @njit
+    def _pairwise_mean(b, k):  # pragma: no cover - compiled
+        """Mean of ``b[:k]`` summed in numpy's order (eight running sums from k = 8)."""
+        if k < 8:
+            acc = 0.0
+            for t in range(k):
+                acc += b[t]
+            return acc / k
+        r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
+        r4, r5, r6, r7 = b[4], b[5], b[6], b[7]
+        i = 8
+        while i < k - k % 8:
+            r0 += b[i]
+            r1 += b[i + 1]
+            r2 += b[i + 2]
+            r3 += b[i + 3]
+            r4 += b[i + 4]
+            r5 += b[i + 5]
+            r6 += b[i + 6]
+            r7 += b[i + 7]
+            i += 8
+        acc = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < k:
+            acc += b[i]
+            i += 1
+        return acc / k
+
+    @njit
+    def knn_mean_distances(pts, k):  # pragma: no cover - compiled
+        """Mean distance of each point to its ``k`` nearest others (exact, as a k-d tree).
+
+        A sweep along the axis of largest extent: candidates are taken outwards in that
+        order until the gap along the axis alone reaches the k-th distance found."""
+        n = pts.shape[0]
+        ax = 0
+        best_ext = -1.0
+        for a in range(3):
+            e = pts[:, a].max() - pts[:, a].min()
+            if e > best_ext:
+                best_ext = e
+                ax = a
+        order = np.argsort(pts[:, ax], kind="mergesort")
+        P = np.empty((n, 3))
+        for m in range(n):
+            for a in range(3):
+                P[m, a] = pts[order[m], a]
+        out = np.empty(n)
+        best = np.empty(k)
+        for m in range(n):
+            x, y, z = P[m, 0], P[m, 1], P[m, 2]
+            q = P[m, ax]
+            for t in range(k):
+                best[t] = np.inf
+            lo = m - 1
+            hi = m + 1
+            while True:
+                d_lo = q - P[lo, ax] if lo >= 0 else np.inf
+                d_hi = P[hi, ax] - q if hi < n else np.inf
+                if d_lo <= d_hi:
+                    if d_lo >= best[k - 1]:
+                        break
+                    j = lo
+                    lo -= 1
+                else:
+                    if d_hi >= best[k - 1]:
+                        break
+                    j = hi
+                    hi += 1
+                dx = P[j, 0] - x
+                dy = P[j, 1] - y
+                dz = P[j, 2] - z
+                d2 = dx * dx + dy * dy + dz * dz
+                bk = best[k - 1]
+                if d2 > bk * bk * (1.0 + 1e-9):
+                    continue  # clearly farther: no square root needed
+                d = np.sqrt(d2)
+                if d < bk:
+                    t = k - 1
+                    while t > 0 and best[t - 1] > d:
+                        best[t] = best[t - 1]
+                        t -= 1
+                    best[t] = d
+            out[order[m]] = _pairwise_mean(best, k)
+        return out
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
+    knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]

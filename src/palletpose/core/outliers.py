@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from palletpose.config import OutlierConfig
+from palletpose.core import _kernels as _k
 
 __all__ = ["statistical_outlier_mask"]
 
@@ -19,11 +20,16 @@ __all__ = ["statistical_outlier_mask"]
 def statistical_outlier_mask(points: NDArray, config: OutlierConfig) -> NDArray[np.bool_]:
     """True for the points to keep."""
     n = len(points)
-    if not config.enabled or n <= config.neighbours + 1:
+    k = config.neighbours
+    if not config.enabled or n <= k + 1:
         return np.ones(n, dtype=bool)
-    # Build options only change the tree layout, not the (exact) neighbour distances.
-    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
-    d, _ = tree.query(points, k=config.neighbours + 1)
-    mean_d = d[:, 1:].mean(axis=1)
+    if _k.HAVE_NUMBA:
+        # The same distances, summed in the same order, without building a tree.
+        mean_d = _k.knn_mean_distances(np.ascontiguousarray(points, dtype=np.float64), k)
+    else:
+        # Build options only change the tree layout, not the (exact) neighbour distances.
+        tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+        d, _ = tree.query(points, k=k + 1)
+        mean_d = d[:, 1:].mean(axis=1)
     mu, sd = mean_d.mean(), mean_d.std()
     return mean_d <= mu + config.std_ratio * sd
