@@ -176,14 +176,18 @@ def test_check_parts_matches_numpy(monkeypatch):
     for trial in range(60):
         solid = rng.uniform(0, 2, (20, 160)) * (rng.random((20, 160)) > 0.3)
         through = rng.uniform(0, 2, (20, 160)) * (rng.random((20, 160)) > 0.5)
-        grid = Tm.EvidenceGrid(solid, through, -0.2, 0.01)
         tmpl = tmpls[trial % len(tmpls)]
         view = views[trial % 3]
         s_c = float(rng.uniform(0.3, 1.1))
+        # A fresh grid per path: the grid caches its integral images.
         monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        grid = Tm.EvidenceGrid(solid, through, -0.2, 0.01)
         a = Tm.check_parts(grid, tmpl, s_c, cfg, view)
         monkeypatch.setattr(K, "HAVE_NUMBA", False)
-        b = Tm.check_parts(grid, tmpl, s_c, cfg, view)
+        b = Tm.check_parts(Tm.EvidenceGrid(solid, through, -0.2, 0.01), tmpl, s_c, cfg, view)
+        numpy_grid = Tm.EvidenceGrid(solid, through, -0.2, 0.01)
+        for x, y in zip(grid.integrals, numpy_grid.integrals, strict=True):
+            assert np.array_equal(x, y), trial
         assert a[2:] == b[2:], trial
         for x, y in zip(a[0] + a[1], b[0] + b[1], strict=True):
             assert (x is None and y is None) or abs(x - y) < 1e-12, trial

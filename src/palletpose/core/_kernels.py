@@ -9,8 +9,8 @@ By stage: points ``sanitize_depth``; floor ``msac_costs``, ``refine_floor``; ban
 ``band_select``; outliers ``knn_mean_distances``; face RANSAC ``face_line_ransac``
 (``msac_line_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
 (``em_face_line``), ``ray_crossings``, ``evidence_grid``; template ``grid_integrals``,
-``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``, ``clean_states``;
-pose ``refit_columns``, ``lateral_sse``.
+``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
+(``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ __all__ = [
     "lateral_sse",
     "msac_costs",
     "msac_line_costs",
+    "part_integrals",
     "polish_face",
     "rank_peaks",
     "ray_crossings",
@@ -397,6 +398,26 @@ if HAVE_NUMBA:
                 Ia[r, c] += Ia[r, c - 1]
                 Ik[r, c] += Ik[r, c - 1]
         return Ia, Ik
+
+    @njit
+    def part_integrals(S, B):  # pragma: no cover - compiled
+        """Integral images of the solid ``S``, through ``B`` and observed (S + B > 0.25)
+        grids (``template.EvidenceGrid.integrals``; numpy's cumsum order)."""
+        nr, nc = S.shape
+        Is = np.zeros((nr + 1, nc + 1))
+        Ib = np.zeros((nr + 1, nc + 1))
+        Io = np.zeros((nr + 1, nc + 1))
+        for r in range(nr):
+            for c in range(nc):
+                Is[r + 1, c + 1] = Is[r, c + 1] + S[r, c]
+                Ib[r + 1, c + 1] = Ib[r, c + 1] + B[r, c]
+                Io[r + 1, c + 1] = Io[r, c + 1] + (1.0 if S[r, c] + B[r, c] > 0.25 else 0.0)
+        for r in range(1, nr + 1):
+            for c in range(1, nc + 1):
+                Is[r, c] += Is[r, c - 1]
+                Ib[r, c] += Ib[r, c - 1]
+                Io[r, c] += Io[r, c - 1]
+        return Is, Ib, Io
 
     @njit
     def rank_peaks(ag, cov, min_cov, radius, count):  # pragma: no cover - compiled
@@ -1159,5 +1180,6 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
+    part_integrals = None  # type: ignore[assignment]
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]

@@ -162,6 +162,11 @@ class EvidenceGrid:
     @cached_property
     def integrals(self) -> tuple[F64, F64, F64]:
         """Integral images of solid, through and observed (weight > 0.25) cells."""
+        if _k.HAVE_NUMBA:
+            return _k.part_integrals(
+                np.ascontiguousarray(self.solid, dtype=np.float64),
+                np.ascontiguousarray(self.through, dtype=np.float64),
+            )
         return (
             _integral(self.solid),
             _integral(self.through),
