@@ -425,23 +425,9 @@ def _kernels_of(
     nrow: int,
     ignore_below: float,
     view: ViewSmear | None,
-) -> list[_Kernel]:
-    q = view.quantized(cell) if view is not None else (0, 0, 1)
-    key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
-    hit = _LIST_KERNELS.get(key)
-    if hit is None:
-        hit = _LIST_KERNELS[key] = _list_entry(templates, cell, nrow, ignore_below, q)
-    return hit[1]
-
-
-def _packed_of(
-    templates: list[FaceTemplate],
-    cell: float,
-    nrow: int,
-    ignore_below: float,
-    view: ViewSmear | None,
 ) -> tuple[list[_Kernel], _PackedKernels | None]:
-    """:func:`_kernels_of` and their packed table (None when a list has no templates)."""
+    """The kernels of ``templates`` at the grid shape and view level, and their packed table
+    (None when the list is empty), from one cache lookup."""
     q = view.quantized(cell) if view is not None else (0, 0, 1)
     key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
     hit = _LIST_KERNELS.get(key)
@@ -846,7 +832,7 @@ def match_templates(
     integrals = _grid_integrals(grid, nrow, pad)
     ncol = grid.solid.shape[1] + 2 * pad
     radius = max(2, round(0.05 / grid.cell))
-    kernels, packed = _packed_of(templates, grid.cell, nrow, config.ignore_below_m, view)
+    kernels, packed = _kernels_of(templates, grid.cell, nrow, config.ignore_below_m, view)
     if _k.HAVE_NUMBA and packed is not None:
         # Every distinct kernel scored and ranked in one compiled call.
         I_a, I_k = integrals
@@ -870,17 +856,18 @@ def match_templates(
             for k in PEAKS[u].tolist():
                 if k >= 0:
                     cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
-    seen: dict[int, tuple[F64, F64]] = {}
-    for ti, kern in enumerate(kernels if not (_k.HAVE_NUMBA and packed is not None) else []):
-        if id(kern) not in seen:  # identical faces of different types share their scores
-            seen[id(kern)] = _scores(integrals, ncol, kern)
-        ag, cov = seen[id(kern)]
-        per_t.append((ag, cov))
-        # Rank with the unobserved share counted as chance (0.5): a template that hangs out of
-        # the view explains less than one that is seen whole.
-        rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
-        for k in _peaks(rank, radius=radius, count=6):
-            cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
+    else:
+        seen: dict[int, tuple[F64, F64]] = {}
+        for ti, kern in enumerate(kernels):
+            if id(kern) not in seen:  # identical faces of different types share their scores
+                seen[id(kern)] = _scores(integrals, ncol, kern)
+            ag, cov = seen[id(kern)]
+            per_t.append((ag, cov))
+            # Rank with the unobserved share counted as chance (0.5): a template that hangs out
+            # of the view explains less than one that is seen whole.
+            rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
+            for k in _peaks(rank, radius=radius, count=6):
+                cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
     cands.sort(key=lambda x: -x[0])
     accepted: list[TemplateMatch] = []
     rejected: list[TemplateMatch] = []
