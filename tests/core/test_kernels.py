@@ -41,16 +41,18 @@ def test_sanitize_depth():
 
 
 def test_msac_costs_match_numpy():
+    """Planes (the floor's N×3 points) and lines (the face RANSAC's N×2)."""
     rng = np.random.default_rng(0)
-    pts = rng.normal(size=(500, 3))
-    n = rng.normal(size=(20, 3))
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    off = rng.normal(size=20)
-    thr = rng.uniform(0.05, 0.5, 500)
-    cost, count = K.msac_costs(pts, n, off, thr)
-    dist = np.abs(pts @ n.T + off)
-    assert np.allclose(cost, np.minimum(dist**2, thr[:, None] ** 2).sum(axis=0))
-    assert np.array_equal(count, (dist <= thr[:, None]).sum(axis=0))
+    for dim in (3, 2):
+        pts = rng.normal(size=(500, dim))
+        n = rng.normal(size=(20, dim))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        off = rng.normal(size=20)
+        thr = rng.uniform(0.05, 0.5, 500)
+        cost, count = K.msac_costs(pts, n, off, thr)
+        dist = np.abs(pts @ n.T + off)
+        assert np.allclose(cost, np.minimum(dist**2, thr[:, None] ** 2).sum(axis=0)), dim
+        assert np.array_equal(count, (dist <= thr[:, None]).sum(axis=0)), dim
 
 
 def test_refine_floor_matches_numpy(monkeypatch):

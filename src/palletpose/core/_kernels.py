@@ -7,7 +7,7 @@ debugging). Kernels are compiled on first use and cached on disk by numba (``cac
 
 By stage: points ``sanitize_depth``; floor ``msac_costs``, ``refine_floor``; band
 ``band_select``; outliers ``knn_mean_distances``; face RANSAC ``face_line_ransac``
-(``msac_line_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
+(``msac_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
 (``em_face_line``), ``ray_crossings``, ``evidence_grid``; template ``grid_integrals``,
 ``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
 (``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``.
@@ -33,7 +33,6 @@ __all__ = [
     "knn_mean_distances",
     "lateral_sse",
     "msac_costs",
-    "msac_line_costs",
     "part_integrals",
     "polish_face",
     "rank_peaks",
@@ -107,40 +106,24 @@ if HAVE_NUMBA:
 
     @njit
     def msac_costs(pts, normals, offsets, thresh):  # pragma: no cover - compiled
-        """Truncated-quadratic cost and inlier count of each plane hypothesis."""
+        """Truncated-quadratic cost and inlier count of each hypothesis: planes for N×3 points
+        (the floor), lines for N×2 points (the face RANSAC)."""
         K = normals.shape[0]
-        N = pts.shape[0]
+        N, D = pts.shape
         cost = np.zeros(K)
         count = np.zeros(K, np.int64)
         for k in range(K):
-            nx, ny, nz, o = normals[k, 0], normals[k, 1], normals[k, 2], offsets[k]
+            o = offsets[k]
             acc = 0.0
             cnt = 0
+            n0, n1 = normals[k, 0], normals[k, 1]
+            n2 = normals[k, 2] if D == 3 else 0.0
             for i in range(N):
-                d = abs(pts[i, 0] * nx + pts[i, 1] * ny + pts[i, 2] * nz + o)
-                t = thresh[i]
-                if d <= t:
-                    acc += d * d
-                    cnt += 1
+                # Written out per dimension (a loop over D halves the speed).
+                if D == 3:
+                    d = abs(pts[i, 0] * n0 + pts[i, 1] * n1 + pts[i, 2] * n2 + o)
                 else:
-                    acc += t * t
-            cost[k] = acc
-            count[k] = cnt
-        return cost, count
-
-    @njit
-    def msac_line_costs(ab, normals, offsets, thresh):  # pragma: no cover - compiled
-        """Truncated-quadratic cost and inlier count of each 2D line hypothesis."""
-        K = normals.shape[0]
-        N = ab.shape[0]
-        cost = np.zeros(K)
-        count = np.zeros(K, np.int64)
-        for k in range(K):
-            nx, ny, o = normals[k, 0], normals[k, 1], offsets[k]
-            acc = 0.0
-            cnt = 0
-            for i in range(N):
-                d = abs(ab[i, 0] * nx + ab[i, 1] * ny + o)
+                    d = abs(pts[i, 0] * n0 + pts[i, 1] * n1 + o)
                 t = thresh[i]
                 if d <= t:
                     acc += d * d
@@ -826,7 +809,7 @@ if HAVE_NUMBA:
         if nk == 0:
             deg = np.degrees(np.arccos(min(max(best_cos, -1.0), 1.0)))
             return 2, deg, empty, 0.0, mask, empty
-        cost, count = msac_line_costs(ab, nrm[:nk], offs[:nk], thr)
+        cost, count = msac_costs(ab, nrm[:nk], offs[:nk], thr)
         b = 0
         for t in range(1, nk):
             if cost[t] < cost[b]:
@@ -1176,7 +1159,7 @@ if HAVE_NUMBA:
 
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
-    refine_floor = template_scores = em_face_line = msac_line_costs = None  # type: ignore[assignment]
+    refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
