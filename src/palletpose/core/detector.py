@@ -10,7 +10,7 @@ time each stage took.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -92,6 +92,22 @@ def _deepest_alike(types: list[PalletType]) -> dict[tuple[str, str], float]:
 def _grid_rows(cell: float) -> int:
     """Rows of the evidence grid (``template.evidence_grid`` up to ``_GRID_H_MAX``)."""
     return max(1, int(np.ceil(_GRID_H_MAX / cell)))
+
+
+class _Centre:
+    """A candidate's centre in the input frame, computed when a rejection first needs it:
+    most candidates are rejected without one (or detected) and it costs a transform each."""
+
+    def __init__(self, lf: LevelFrame, level_point: Callable[[], F64]) -> None:
+        self._lf = lf
+        self._level_point = level_point
+        self._value: tuple[float, float, float] | None = None
+
+    def __call__(self) -> tuple[float, float, float]:
+        if self._value is None:
+            p = self._lf.from_level(np.asarray(self._level_point())[None])[0]
+            self._value = (float(p[0]), float(p[1]), float(p[2]))
+        return self._value
 
 
 class _Timer:
@@ -182,7 +198,7 @@ class PalletDetector:
         for cl in clusters:
             cent = vox.centroid[cl.voxels]
             refs = vox.reference[cl.voxels]
-            center = tuple(float(x) for x in lf.from_level(cent.mean(axis=0)[None])[0])
+            center = _Centre(lf, lambda cent=cent: cent.mean(axis=0))
             with timer.stage("outliers"):
                 low = (cent[:, 2] - refs) <= FACE_FIT_MAX_H
                 keep = np.zeros(len(cent), dtype=bool)
@@ -193,7 +209,7 @@ class PalletDetector:
                     cent[keep], vox_rng[cl.voxels][keep], vp_level[:2], cfg.face, rng
                 )
             for reason, value, thr in notes:
-                rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center))
+                rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center()))
             idx_keep = np.flatnonzero(keep)
             in_cluster: list[Detection] = []
             for plane in planes:
@@ -213,7 +229,7 @@ class PalletDetector:
                                 share,
                                 _ON_DETECTED_SHARE,
                                 cl.index,
-                                center,
+                                center(),
                             )
                         )
                         continue
@@ -268,8 +284,8 @@ class PalletDetector:
         # hang out of that range, where the cells count as unobserved.
         s_lo = float(s_vox.min()) - 0.15
         s_hi = float(s_vox.max()) + 0.15
-        center_level = face.point(float(np.median(s_vox)), 0.07)
-        center = tuple(float(x) for x in lf.from_level(center_level[None])[0])
+        # Bound now: the face is polished below, and the centre is that of the RANSAC face.
+        center = _Centre(lf, lambda f=face: f.point(float(np.median(s_vox)), 0.07))
         gap = _widest_pocket_gap(s_vox, inlier_cent[:, 2] - np.float32(ref))
         if gap < _MIN_VOXEL_GAP_M:
             return [], [
@@ -279,7 +295,7 @@ class PalletDetector:
                     gap,
                     _MIN_VOXEL_GAP_M,
                     cluster,
-                    center,
+                    center(),
                 )
             ]
         with timer.stage("evidence"):
@@ -314,7 +330,7 @@ class PalletDetector:
                     opening,
                     _MIN_VOXEL_GAP_M,
                     cluster,
-                    center,
+                    center(),
                 )
             ]
         with timer.stage("template"):
@@ -329,7 +345,7 @@ class PalletDetector:
                 m.value,
                 m.threshold,
                 cluster,
-                center,
+                center(),
                 {
                     "type": m.template.pallet_type,
                     "face": m.template.face,
@@ -418,7 +434,7 @@ class PalletDetector:
         lf: LevelFrame,
         plane: FacePlane,
         cluster: int,
-        center: tuple[float, float, float],
+        center: _Centre,
         forward: F64,
         sigma: float,
     ) -> tuple[Detection | None, Rejection | None]:
@@ -438,7 +454,13 @@ class PalletDetector:
         )
         if refit is None:
             return None, Rejection(
-                "pose", "too few samples on the columns for the refit", 0, 10, cluster, center, info
+                "pose",
+                "too few samples on the columns for the refit",
+                0,
+                10,
+                cluster,
+                center(),
+                info,
             )
         if abs(refit.yaw_change_deg) > cfg.pose.max_yaw_disagreement_deg:
             return None, Rejection(
@@ -447,7 +469,7 @@ class PalletDetector:
                 abs(refit.yaw_change_deg),
                 cfg.pose.max_yaw_disagreement_deg,
                 cluster,
-                center,
+                center(),
                 info,
             )
         f2 = refit.face
@@ -471,7 +493,7 @@ class PalletDetector:
                 support,
                 cfg.pose.min_column_support,
                 cluster,
-                center,
+                center(),
                 info,
             )
         if opening is not None and opening < cfg.pose.min_pocket_opening:
@@ -481,7 +503,7 @@ class PalletDetector:
                 opening,
                 cfg.pose.min_pocket_opening,
                 cluster,
-                center,
+                center(),
                 info,
             )
         edges = measure_outer_edges(ev2, solid2, through2, tmpl, s_c, cfg.width_gate.tolerance_m)
@@ -493,7 +515,7 @@ class PalletDetector:
                 width,
                 tmpl.width,
                 cluster,
-                center,
+                center(),
                 {**info, "tolerance_m": cfg.width_gate.tolerance_m},
             )
         # Pose in level coordinates, then in the input frame.
