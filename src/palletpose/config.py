@@ -70,6 +70,23 @@ class FloorConfig(_Section):
     min_inliers: int = Field(200, ge=10)
     sample_points: int = Field(3000, ge=100, description="points the RANSAC draws from")
     seed: int = Field(0, description="seed of the floor RANSAC")
+    track: bool = Field(
+        False,
+        description="frames of one moving camera: refine the previous frame's floor instead of"
+        " a fresh RANSAC fit (faster, steadier up close); fits afresh when it does not hold",
+    )
+    track_max_step_deg: float = Field(
+        3.0, gt=0.0, le=45.0, description="largest floor tilt change between frames kept tracked"
+    )
+    track_max_step_m: float = Field(
+        0.05, gt=0.0, description="largest camera height change between frames kept tracked"
+    )
+    track_min_share: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description="floor inliers kept at least this share of the previous frame's to track",
+    )
 
     @field_validator("mode")
     @classmethod

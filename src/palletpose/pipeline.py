@@ -176,12 +176,21 @@ class DetectionPipeline:
                     result.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return FrameOutcome(item, result, make_record(item, result, diagnostics=self.diagnostics))
 
+    def _opened(self, reader: Reader) -> None:
+        self.detector.reset()  # a tracked floor (floor.track) belongs to its own input
+        if self.on_open is not None:
+            self.on_open(reader)
+
     def outcomes(self) -> Iterator[FrameOutcome]:
         n = 0
-        for item in iter_items(self.inputs, self.options, self.reader, self.on_open):
+        topic: str | None = None
+        for item in iter_items(self.inputs, self.options, self.reader, self._opened):
             if self.max_frames is not None and n >= self.max_frames:
                 return
             n += 1
+            if item.topic != topic:  # frames of another camera in the same bag
+                self.detector.reset()
+                topic = item.topic
             yield self.detect(item)
 
     def run(self) -> RunSummary:

@@ -34,6 +34,10 @@ palletpose:
         min_inliers: 200
         sample_points: 3000
         seed: 0
+        track: false
+        track_max_step_deg: 3.0
+        track_max_step_m: 0.05
+        track_min_share: 0.5
       band:
         min_m: 0.01
         max_m: 0.2

@@ -66,6 +66,12 @@ def detect_command(
     reader: str | None = typer.Option(
         None, "--reader", help="Reader to use instead of the guess (see palletpose info)."
     ),
+    track_floor: bool | None = typer.Option(
+        None,
+        "--track-floor/--no-track-floor",
+        help="Frames of one moving camera: refine the previous frame's floor (floor.track; "
+        "default: the config's, off).",
+    ),
     diagnostics: bool = typer.Option(
         False, "--diagnostics", help="Include the floor and rejected candidates in records."
     ),
@@ -89,6 +95,8 @@ def detect_command(
         raise _fail(f"--reader {reader!r}: known readers are {', '.join(reader_names())}")
     try:
         cfg = DetectorConfig.from_yaml(config) if config else DetectorConfig()
+        if track_floor is not None:
+            cfg.floor.track = track_floor
         T_mount = read_mount(mount) if mount else None
         options = ReaderOptions(
             camera=str(camera) if camera else None,

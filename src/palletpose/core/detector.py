@@ -28,9 +28,9 @@ from palletpose.core.face_plane import (
     fit_face_planes,
     fit_line_lsq,
 )
-from palletpose.core.floor import FloorFitError, estimate_floor
+from palletpose.core.floor import FloorFitError, FloorNoise, estimate_floor, track_floor
 from palletpose.core.outliers import statistical_outlier_mask
-from palletpose.core.points import prepare_frame
+from palletpose.core.points import PreparedFrame, prepare_frame
 from palletpose.core.pose import column_mask, fit_lateral_offset, measure_outer_edges, refit_plane
 from palletpose.core.roi import FrameCache, gather_evidence
 from palletpose.core.template import (
@@ -46,7 +46,14 @@ from palletpose.core.template import (
     prepare_kernels,
 )
 from palletpose.geometry import yaw_deg_of
-from palletpose.types import DepthFrame, Detection, DetectionResult, PointCloudFrame, Rejection
+from palletpose.types import (
+    DepthFrame,
+    Detection,
+    DetectionResult,
+    FloorEstimate,
+    PointCloudFrame,
+    Rejection,
+)
 
 __all__ = ["PalletDetector", "detect"]
 
@@ -126,8 +133,11 @@ class _Timer:
 class PalletDetector:
     """Find pallet faces in depth frames or clouds and estimate their pose.
 
-    The detector holds only its configuration and the face templates; ``detect`` has no side
-    effects, so one instance can serve a stream frame after frame.
+    The detector holds its configuration and the face templates. ``detect`` has no side
+    effects, so one instance can serve a stream frame after frame, unless ``floor.track`` is
+    on: the detector then keeps the last floor it found and refines it on the next frame
+    (frames of one moving camera). ``reset()`` forgets it; so does a frame of another size
+    or kind.
     """
 
     def __init__(self, config: DetectorConfig | None = None) -> None:
@@ -152,6 +162,13 @@ class PalletDetector:
         # set): the first frames at a new viewing angle would otherwise each pay for theirs.
         tc = self.config.template
         prepare_kernels(self.templates, tc.cell_m, _grid_rows(tc.cell_m), tc.ignore_below_m)
+        self._floor_prior: FloorEstimate | None = None
+        self._floor_key: tuple | None = None
+
+    def reset(self) -> None:
+        """Forget the tracked floor (``floor.track``): the next frame's floor is fitted."""
+        self._floor_prior = None
+        self._floor_key = None
 
     def _depth_of(self, d: Detection) -> float:
         """Depth of the pallet behind a detected face (its size along the fork direction).
@@ -178,7 +195,7 @@ class PalletDetector:
             return self._result([], rejected, None, timer, t_start, 0, warnings)
         with timer.stage("floor"):
             try:
-                floor, noise = estimate_floor(prep, cfg.floor)
+                floor, noise = self._floor(prep, warnings)
             except FloorFitError as e:
                 rejected.append(Rejection("floor", str(e)))
                 return self._result([], rejected, None, timer, t_start, 0, warnings)
@@ -248,6 +265,27 @@ class PalletDetector:
         detections = _suppress_overlapping(detections)
         detections = detections[: cfg.max_detections]
         return self._result(detections, rejected, floor, timer, t_start, len(clusters), warnings)
+
+    def _floor(self, prep: PreparedFrame, warnings: list[str]) -> tuple[FloorEstimate, FloorNoise]:
+        """The frame's floor: tracked from the previous frame's when ``floor.track`` is on and
+        that floor holds, else as :func:`estimate_floor` gives it."""
+        fc = self.config.floor
+        if not fc.track:
+            return estimate_floor(prep, fc)
+        shape = prep.depth.shape if prep.depth is not None else None
+        key = (prep.organized, shape, prep.intrinsics)
+        mounted = fc.mode == "mount" or (fc.mode == "auto" and prep.T_base_input is not None)
+        if self._floor_prior is not None and self._floor_key == key and not mounted:
+            got = track_floor(prep, fc, self._floor_prior)
+            if not isinstance(got, str):
+                self._floor_prior = got[0]
+                return got
+            warnings.append(f"floor track lost: {got}; fitted afresh")
+        self.reset()
+        floor, noise = estimate_floor(prep, fc)
+        if floor.source == "fitted":
+            self._floor_prior, self._floor_key = floor, key
+        return floor, noise
 
     def _share_on_detected(
         self, lf: LevelFrame, cent_level: NDArray[np.float32], dets: list[Detection]

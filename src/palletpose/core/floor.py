@@ -1,8 +1,12 @@
-"""Stage 2a: the floor plane, from a known mount or fitted by RANSAC.
+"""Stage 2a: the floor plane, from a known mount, fitted by RANSAC, or tracked.
 
 The fit draws points from the lower part of the view and keeps planes whose normal lies
 within ``max_tilt_deg`` of gravity's likely direction. When several planes are well supported
 (a pallet deck seen from above, a loading plate) the lowest one is the floor.
+
+On a stream from one camera the floor moves little between frames: :func:`track_floor`
+refines the previous frame's floor on the new samples (one refinement instead of a RANSAC
+and three), and reports why when that floor no longer holds, so that the caller fits afresh.
 """
 
 from __future__ import annotations
@@ -18,7 +22,14 @@ from palletpose.core.points import PreparedFrame
 from palletpose.geometry import signed_angle_about
 from palletpose.types import FloorEstimate
 
-__all__ = ["FloorFitError", "estimate_floor", "fit_floor_ransac", "floor_from_mount", "floor_noise"]
+__all__ = [
+    "FloorFitError",
+    "estimate_floor",
+    "fit_floor_ransac",
+    "floor_from_mount",
+    "floor_noise",
+    "track_floor",
+]
 
 F64 = NDArray[np.float64]
 
@@ -262,6 +273,61 @@ def _noise_of(res: NDArray, z: NDArray) -> FloorNoise:
     A = np.stack([np.ones(6), x], axis=1)
     coef, *_ = np.linalg.lstsq(A, ss, rcond=None)
     return FloorNoise(max(0.0, float(coef[0])), max(0.0, float(coef[1])))
+
+
+def track_floor(
+    frame: PreparedFrame, config: FloorConfig, prior: FloorEstimate
+) -> tuple[FloorEstimate, FloorNoise] | str:
+    """The floor of ``frame`` refined from ``prior`` (the previous frame's), or why not.
+
+    The refinement is the one a fitted floor gets (inliers within the range-dependent
+    threshold, reweighted by the measured noise), started from ``prior`` on the samples a fit
+    would draw. It does not hold, and the reason is returned, when its inliers fall below
+    ``min_inliers`` or below ``track_min_share`` of the prior's, or when the plane moved
+    more than ``track_max_step_deg`` or ``track_max_step_m`` (camera height) from ``prior``:
+    the previous floor is then out of view or the refinement slid onto another surface."""
+    rng = np.random.default_rng(config.seed)
+    pts = _sample_floor_points(frame, config, rng)
+    if len(pts) < max(3, config.min_inliers):
+        return f"only {len(pts)} floor samples (need {config.min_inliers})"
+    rng_pts = np.linalg.norm(pts - frame.viewpoint, axis=1)
+    thresh = config.inlier_m + config.inlier_quadratic * rng_pts**2
+    order_r = np.argsort(rng_pts, kind="stable")
+    normal, offset, mask_r, _, noise = _refine_floor(
+        np.ascontiguousarray(pts[order_r], dtype=np.float64),
+        np.ascontiguousarray(rng_pts[order_r], dtype=np.float64),
+        np.ascontiguousarray(thresh[order_r], dtype=np.float64),
+        np.asarray(prior.normal, dtype=np.float64),
+        float(prior.offset),
+        frame.up_prior,
+    )
+    count = int(mask_r.sum())
+    if count < config.min_inliers:
+        return f"{count} floor inliers near the previous floor (need {config.min_inliers})"
+    if prior.inliers and count < config.track_min_share * prior.inliers:
+        return (
+            f"floor inliers fell from {prior.inliers} to {count}"
+            f" (below {config.track_min_share:g} of the previous)"
+        )
+    step_deg = float(np.degrees(np.arccos(np.clip(normal @ prior.normal, -1.0, 1.0))))
+    if step_deg > config.track_max_step_deg:
+        return (
+            f"floor tilted {step_deg:.2f} deg from the previous frame's"
+            f" (max {config.track_max_step_deg:g})"
+        )
+    height = float(normal @ frame.viewpoint + offset)
+    step_m = abs(height - prior.camera_height_m)
+    if step_m > config.track_max_step_m:
+        return (
+            f"camera height moved {step_m:.3f} m from the previous frame's"
+            f" (max {config.track_max_step_m:g})"
+        )
+    res = pts[order_r][mask_r] @ normal + offset
+    fl = _describe(normal, offset, "tracked", count, float(np.sqrt(np.mean(res**2))))
+    if not frame.organized:
+        fl.pitch_deg = fl.roll_deg = 0.0
+    fl.camera_height_m = height
+    return fl, noise
 
 
 def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEstimate, FloorNoise]:
