@@ -38,7 +38,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -161,6 +161,15 @@ class FrameSet:
     mount: bool
     frames: list[BenchFrame]
     prepare_s: float
+    approach: int = 0  # > 0: the frames are this many approach runs, in order
+
+    @property
+    def run_starts(self) -> list[int]:
+        """Indices of the frames that start an approach run (none for independent scenes)."""
+        if not self.approach:
+            return []
+        runs = [f.info.get("run") for f in self.frames]
+        return [k for k, r in enumerate(runs) if k == 0 or r != runs[k - 1]]
 
     @property
     def width(self) -> int:
@@ -187,33 +196,57 @@ def prepare_frames(
     scale: float = 1.0,
     mount: bool = False,
     scenario: Any = None,
+    approach: int = 0,
     progress: Progress | None = None,
 ) -> FrameSet:
     """``n`` frames of ``preset`` from the benchmark scenario, deterministic in ``seed``.
 
     ``scale`` renders at a fraction of the resolution (tests); ``mount`` passes the exact
     camera mount so the detector skips the floor fit (default: the floor is fitted, so the
-    ``floor`` stage is timed too). Only the depth and the ground truth are kept: the
+    ``floor`` stage is timed too). ``approach`` > 0: the frames are that many approach runs
+    (a camera driving from the scenario's pose to the target's docking pose, seeds ``seed``,
+    ``seed + 1``, ...) of ``n // approach`` frames each, in order; each frame's ``info``
+    holds its ``run`` and ``step``. Only the depth and the ground truth are kept: the
     noise-free renders would take ~30 MB a frame.
     """
-    from palletpose.sim import generate_frames, get_sensor
+    from palletpose.sim import get_sensor
 
     if n < 1:
         raise ValueError(f"bench: need at least one frame, got {n}")
+    if approach < 0 or (approach and n // approach < 2):
+        raise ValueError(f"bench: approach runs need 2+ frames each, got {n} frames in {approach}")
     sensor = get_sensor(preset)
     if scale != 1.0:
         sensor = sensor.scaled(scale)
     cfg = scenario if scenario is not None else bench_scenario()
     t = time.perf_counter()
     frames: list[BenchFrame] = []
-    for k, sim in enumerate(generate_frames(cfg, n, seed, sensor)):
+    for k, (sim, run, step) in enumerate(_sim_frames(cfg, n, seed, sensor, approach)):
         df = sim.to_depth_frame(mount=mount)
         df.depth = np.ascontiguousarray(df.depth, dtype=np.float32)
         df.source = f"{preset}/{seed}/{k:04d}"
-        frames.append(BenchFrame(df, sim.gt, dict(sim.info)))
+        info = dict(sim.info)
+        if approach:
+            info.update(run=run, step=step)
+        frames.append(BenchFrame(df, sim.gt, info))
         if (k + 1) % 50 == 0:
             _say(progress, f"{preset}: rendered {k + 1}/{n} frames")
-    return FrameSet(preset, seed, scale, mount, frames, time.perf_counter() - t)
+    return FrameSet(preset, seed, scale, mount, frames, time.perf_counter() - t, approach)
+
+
+def _sim_frames(cfg: Any, n: int, seed: int, sensor: Any, approach: int) -> Iterator[tuple]:
+    """(frame, run, step): independent scenes, or ``approach`` runs of ``n // approach``."""
+    from palletpose.sim import generate_frames
+    from palletpose.sim.trajectory import approach_frames
+
+    if not approach:
+        for k, sim in enumerate(generate_frames(cfg, n, seed, sensor)):
+            yield sim, 0, k
+        return
+    per = n // approach
+    for run in range(approach):
+        for step, sim in enumerate(approach_frames(cfg, None, seed + run, sensor, n=per)):
+            yield sim, run, step
 
 
 # ------------------------------------------------------------------------ statistics
@@ -300,15 +333,20 @@ def time_detector(
     *,
     warmup: int = 5,
     keep_results: bool = True,
+    resets: Sequence[int] = (),
 ) -> TimedRun:
-    """Run ``warmup`` frames untimed, then time every frame once, in order."""
+    """Run ``warmup`` frames untimed, then time every frame once, in order; ``reset()`` the
+    detector (untimed) before each frame index in ``resets`` (the start of a sequence)."""
     for i in range(min(warmup, len(frames)) if warmup > 0 else 0):
         detector.detect(frames[i])
     gc.collect()  # start from a clean heap so the first timed frames don't pay for warm-up
     wall: list[float] = []
     per_frame: list[dict[str, float]] = []
     results: list[DetectionResult] = []
-    for f in frames:
+    starts = set(resets)
+    for k, f in enumerate(frames):
+        if k in starts:
+            detector.reset()
         t = time.perf_counter_ns()
         r = detector.detect(f)
         wall.append((time.perf_counter_ns() - t) / 1e6)
@@ -813,9 +851,10 @@ def _cached_frames(
     *,
     scale: float,
     mount: bool,
+    approach: int = 0,
     progress: Progress | None,
 ) -> FrameSet:
-    key = (preset, n, seed, scale, mount)
+    key = (preset, n, seed, scale, mount, approach)
     if cache is not None and Path(cache).is_file():
         with open(cache, "rb") as f:
             stored_key, fs = pickle.load(f)
@@ -823,7 +862,9 @@ def _cached_frames(
             _say(progress, f"{preset}: {n} prepared frames read from {cache}")
             return fs
     _say(progress, f"{preset}: rendering {n} frames (seed {seed}) before timing")
-    fs = prepare_frames(preset, n, seed, scale=scale, mount=mount, progress=progress)
+    fs = prepare_frames(
+        preset, n, seed, scale=scale, mount=mount, approach=approach, progress=progress
+    )
     if cache is not None:
         with open(cache, "wb") as f:
             pickle.dump((key, fs), f, protocol=pickle.HIGHEST_PROTOCOL)
@@ -838,6 +879,7 @@ def run_preset(
     scale: float = 1.0,
     warmup: int = 5,
     mount: bool = False,
+    approach: int = 0,
     open3d: bool = True,
     open3d_variants: Sequence[str] = ("matched", "plain"),
     stream_calls: int = 0,
@@ -850,12 +892,21 @@ def run_preset(
     """Benchmark one preset; a JSON-able report (see the module docstring).
 
     ``frames_cache``: a pickle file of the prepared frames, written on the first run and read
-    by later ones (repeated runs then skip the rendering; use only files you wrote)."""
+    by later ones (repeated runs then skip the rendering; use only files you wrote).
+    ``approach``: frames from that many approach runs (:func:`prepare_frames`), the detector
+    reset at the start of each run (with ``floor.track`` on, the floor is then tracked)."""
     cfg = config or DetectorConfig()
     load_start = _loadavg()
     rss_before = rss_mb()
     fs = _cached_frames(
-        frames_cache, preset, frames, seed, scale=scale, mount=mount, progress=progress
+        frames_cache,
+        preset,
+        frames,
+        seed,
+        scale=scale,
+        mount=mount,
+        approach=approach,
+        progress=progress,
     )
     dfs = fs.depth_frames
     detector = PalletDetector(cfg)
@@ -867,7 +918,8 @@ def run_preset(
     # Neither the rendering's transient peak nor the first-call loading is the detector's
     # steady state: the peak is measured over the timed pass alone.
     peak_reset = reset_peak_rss()
-    run = time_detector(detector, dfs, warmup=0)
+    detector.reset()
+    run = time_detector(detector, dfs, warmup=0, resets=fs.run_starts)
     rss_peak_timed = max_rss_mb() if peak_reset else float("nan")
     timings = summarize_run(run)
     accuracy = score_detections(fs.frames, run.results)
@@ -889,7 +941,8 @@ def run_preset(
         "warmup": warmup,
         "seed": seed,
         "scale": scale,
-        "floor": "mount" if mount else "fitted",
+        "floor": "mount" if mount else ("tracked" if cfg.floor.track else "fitted"),
+        "approach_runs": fs.approach,
         "prepare_s": round(fs.prepare_s, 2),
         "timings_ms": timings,
         "accuracy": accuracy,
@@ -1033,6 +1086,8 @@ def format_markdown(report: dict[str, Any]) -> str:
         o = r.get("open3d") or {}
         variants = o.get("variants", {}) if o.get("available") else {}
         runs = f", median of {r['repeats']} runs" if r.get("repeats", 1) > 1 else ""
+        if r.get("approach_runs"):
+            runs = f", {r['approach_runs']} approach runs{runs}"
         lines += ["", f"## {name} ({r['width']}×{r['height']}, floor {r['floor']}{runs})", ""]
         lines.append(
             "| stage | median ms | p95 ms | p99 ms |"

@@ -81,11 +81,11 @@ class FloorConfig(_Section):
     track_max_step_m: float = Field(
         0.05, gt=0.0, description="largest camera height change between frames kept tracked"
     )
-    track_min_share: float = Field(
-        0.5,
-        gt=0.0,
-        le=1.0,
-        description="floor inliers kept at least this share of the previous frame's to track",
+    track_hold_frames: int = Field(
+        15,
+        ge=0,
+        description="frames the tracked floor is kept when no floor is in view (docking close"
+        " to a load); 0 never",
     )
 
     @field_validator("mode")

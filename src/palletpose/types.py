@@ -142,7 +142,9 @@ class FloorEstimate:
 
     normal: FloatArray
     offset: float
-    source: str  # "mount", "fitted" or "given"
+    source: (
+        str  # "mount", "fitted", "tracked" (floor.track), "held" (tracked, out of view) or "given"
+    )
     inliers: int = 0
     rms_m: float = 0.0
     camera_height_m: float = 0.0

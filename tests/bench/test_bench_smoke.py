@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -16,7 +17,9 @@ from palletpose.bench import (
     run_benchmark,
     run_open3d,
     stream,
+    time_detector,
 )
+from palletpose.config import DetectorConfig
 from palletpose.core.detector import PalletDetector
 
 _TINY = {"frames": 3, "scale": 0.5, "warmup": 1}
@@ -69,6 +72,38 @@ def test_frames_are_deterministic() -> None:
     for fa, fb in zip(a.frames, b.frames, strict=True):
         assert (fa.depth.depth == fb.depth.depth).all()
         assert fa.gt[0]["face_center"] == fb.gt[0]["face_center"]
+
+
+def test_approach_runs_are_sequences_and_the_floor_is_tracked_within_each() -> None:
+    fs = prepare_frames("tof", 6, seed=1, scale=0.5, approach=2)
+    assert [(f.info["run"], f.info["step"]) for f in fs.frames] == [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 1),
+        (1, 2),
+    ]
+    assert fs.run_starts == [0, 3]
+    # Along a run the camera gets nearer the target; runs differ in scene.
+    dist = [float(np.linalg.norm(f.gt[0]["face_center"])) for f in fs.frames if f.gt]
+    assert dist[0] > dist[1] > dist[2]
+    cfg = DetectorConfig()
+    cfg.floor.track = True
+    run = time_detector(PalletDetector(cfg), fs.depth_frames, warmup=0, resets=fs.run_starts)
+    sources = [r.floor.source if r.floor else None for r in run.results]
+    # Each run starts afresh; within it the floor is tracked (or held, once the target's
+    # face fills the view at docking distance).
+    assert sources[0] == sources[3] == "fitted"
+    assert set(sources[1:3] + sources[4:]) <= {"tracked", "held"} and "tracked" in sources
+    with pytest.raises(ValueError, match="approach runs need 2"):
+        prepare_frames("tof", 3, approach=2)
+    r = run_benchmark(
+        ["tof"], open3d=False, startup=False, approach=2, config=cfg, frames=4, scale=0.5, warmup=1
+    )
+    assert r["presets"]["tof"]["floor"] == "tracked"
+    assert r["presets"]["tof"]["approach_runs"] == 2
+    assert "2 approach runs" in format_markdown(r)
 
 
 def test_stream_structure() -> None:

@@ -13,7 +13,7 @@ from conftest import Case, match, render_case
 from palletpose.bench import bench_scenario
 from palletpose.config import DetectorConfig, FloorConfig, PointsConfig
 from palletpose.core.detector import PalletDetector
-from palletpose.core.floor import estimate_floor, track_floor
+from palletpose.core.floor import TrackLost, estimate_floor, track_floor
 from palletpose.core.points import prepare_frame
 from palletpose.io.base import FrameItem
 from palletpose.pipeline import DetectionPipeline
@@ -51,20 +51,23 @@ def test_tracked_floor_names_why_the_previous_floor_does_not_hold():
     fitted, _ = estimate_floor(prep, FloorConfig())
     # A prior 20 cm off: its refinement finds too little floor near it, or a height jump.
     off = replace(fitted, offset=fitted.offset - 0.2, camera_height_m=fitted.camera_height_m - 0.2)
-    reason = track_floor(prep, FloorConfig(), off)
-    assert isinstance(reason, str)
-    assert "camera height moved" in reason or "floor inliers" in reason
-    # The same floor, but the previous frame saw four times as much of it.
-    crowded = replace(fitted, inliers=4 * fitted.inliers)
-    reason = track_floor(prep, FloorConfig(), crowded)
-    assert reason == (
-        f"floor inliers fell from {crowded.inliers} to {fitted.inliers} (below 0.5 of the previous)"
-    )
+    lost = track_floor(prep, FloorConfig(), off)
+    assert isinstance(lost, TrackLost)
+    assert lost.reason.startswith(("camera height moved", "0 floor inliers"))
     # A strict step limit turns a small tilt between frames into a fresh fit.
     tilted = replace(fitted, normal=_rotate_x(fitted.normal, 1.0))
-    reason = track_floor(prep, FloorConfig(track_max_step_deg=0.2), tilted)
-    assert isinstance(reason, str) and reason.startswith("floor tilted")
-    assert "(max 0.2)" in reason
+    lost = track_floor(prep, FloorConfig(track_max_step_deg=0.2), tilted)
+    assert isinstance(lost, TrackLost) and not lost.out_of_view
+    assert lost.reason.startswith("floor tilted") and lost.reason.endswith("(max 0.2)")
+    # No depth in the lower rows, where the floor is sampled: out of view.
+    lost = track_floor(_floorless(prep), FloorConfig(), fitted)
+    assert lost == TrackLost("only 0 floor samples (need 200)", True)
+
+
+def _floorless(prep: Any) -> Any:
+    depth = prep.depth.copy()
+    depth[int(0.35 * depth.shape[0]) :] = 0.0
+    return replace(prep, depth=depth)
 
 
 def _rotate_x(v: np.ndarray, deg: float) -> np.ndarray:
@@ -135,6 +138,36 @@ def test_mount_wins_over_tracking_and_tracking_off_fits_every_frame():
         "fitted",
         "fitted",
     ]
+
+
+def test_detector_holds_the_floor_while_none_is_in_view_then_gives_up():
+    frame = render_case(Case("epal", "short", 1.6, 0.0, 0.0, 0.5, 10.0), noise="default")
+    seen = frame.to_depth_frame(mount=False)
+    # Something fills the upper rows and nothing the lower ones, where the floor is sampled.
+    depth = seen.depth.copy()
+    top = int(0.35 * depth.shape[0])
+    depth[:top][depth[:top] == 0] = 3.0
+    depth[top:] = 0.0
+    blind = replace(seen, depth=depth)
+    cfg = DetectorConfig()
+    cfg.floor.track = True
+    cfg.floor.track_hold_frames = 2
+    det = PalletDetector(cfg)
+    first = det.detect(seen).floor
+    results = [det.detect(blind) for _ in range(3)]
+    held = [r.floor for r in results[:2]]
+    assert [f.source for f in held] == ["held", "held"]
+    assert all(f.offset == first.offset and (f.normal == first.normal).all() for f in held)
+    assert results[1].warnings == [
+        "floor out of view (only 0 floor samples (need 200)): holding the previous floor"
+        " (2 of 2 frames)"
+    ]
+    # The hold has run out: a fresh fit, which finds no floor, and says why.
+    assert results[2].floor is None
+    assert results[2].warnings[0].startswith("floor track lost: only 0 floor samples")
+    assert [j.stage for j in results[2].rejected] == ["floor"]
+    # The floor comes back into view: fitted, then tracked.
+    assert [det.detect(seen).floor.source for _ in range(2)] == ["fitted", "tracked"]
 
 
 class _ListReader:

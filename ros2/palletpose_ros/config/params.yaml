@@ -37,7 +37,7 @@ palletpose:
         track: false
         track_max_step_deg: 3.0
         track_max_step_m: 0.05
-        track_min_share: 0.5
+        track_hold_frames: 15
       band:
         min_m: 0.01
         max_m: 0.2

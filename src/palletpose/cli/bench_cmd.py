@@ -49,6 +49,18 @@ def bench(
     mount: bool = typer.Option(
         False, "--mount/--no-mount", help="Pass the camera mount (no floor fit)."
     ),
+    approach: int = typer.Option(
+        0,
+        "--approach",
+        min=0,
+        help="Frames from this many approach runs (a camera driving up to the pallet), in "
+        "order, the detector reset per run; 0: independent scenes.",
+    ),
+    track_floor: bool | None = typer.Option(
+        None,
+        "--track-floor/--no-track-floor",
+        help="Set floor.track (refine the previous frame's floor); default: the config's.",
+    ),
     startup: bool = typer.Option(
         True, "--startup/--no-startup", help="Time import and first frame in fresh interpreters."
     ),
@@ -100,6 +112,8 @@ def bench(
                 "scale": scale,
                 "warmup": warmup,
                 "mount": mount,
+                "approach": approach,
+                "track_floor": track_floor,
                 "open3d": open3d,
                 "stream_calls": stream_calls if p == streamed and k == 0 else 0,
                 "startup": startup,
@@ -153,6 +167,8 @@ def _child() -> None:
     pin_cpu(spec.pop("pin"))  # before any work, so the start-up probes inherit it
     cfg_path = spec.pop("config")
     cfg = DetectorConfig.from_yaml(cfg_path) if cfg_path else DetectorConfig()
+    if spec.get("track_floor") is not None:
+        cfg.floor.track = bool(spec["track_floor"])
     env = environment()
     report = run_preset(
         spec.pop("preset"),
@@ -161,6 +177,7 @@ def _child() -> None:
         scale=spec["scale"],
         warmup=spec["warmup"],
         mount=spec["mount"],
+        approach=spec.get("approach", 0),
         open3d=spec["open3d"],
         stream_calls=spec["stream_calls"],
         startup=spec["startup"],
@@ -247,6 +264,8 @@ def _print_report(console: Any, report: dict[str, Any]) -> None:
         o = r.get("open3d") or {}
         variants = o.get("variants", {}) if o.get("available") else {}
         runs = f", median of {r['repeats']} runs" if r.get("repeats", 1) > 1 else ""
+        if r.get("approach_runs"):
+            runs = f", {r['approach_runs']} approach runs{runs}"
         t = Table(title=f"{name} per stage (ms; floor {r['floor']}{runs})")
         t.add_column("stage")
         for col in ("median", "p95", "p99"):

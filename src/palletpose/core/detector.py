@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +29,13 @@ from palletpose.core.face_plane import (
     fit_face_planes,
     fit_line_lsq,
 )
-from palletpose.core.floor import FloorFitError, FloorNoise, estimate_floor, track_floor
+from palletpose.core.floor import (
+    FloorFitError,
+    FloorNoise,
+    TrackLost,
+    estimate_floor,
+    track_floor,
+)
 from palletpose.core.outliers import statistical_outlier_mask
 from palletpose.core.points import PreparedFrame, prepare_frame
 from palletpose.core.pose import column_mask, fit_lateral_offset, measure_outer_edges, refit_plane
@@ -162,13 +169,14 @@ class PalletDetector:
         # set): the first frames at a new viewing angle would otherwise each pay for theirs.
         tc = self.config.template
         prepare_kernels(self.templates, tc.cell_m, _grid_rows(tc.cell_m), tc.ignore_below_m)
-        self._floor_prior: FloorEstimate | None = None
-        self._floor_key: tuple | None = None
+        self.reset()
 
     def reset(self) -> None:
         """Forget the tracked floor (``floor.track``): the next frame's floor is fitted."""
-        self._floor_prior = None
-        self._floor_key = None
+        self._floor_prior: FloorEstimate | None = None
+        self._floor_noise = FloorNoise(0.0, 0.0)
+        self._floor_key: tuple | None = None
+        self._floor_held = 0
 
     def _depth_of(self, d: Detection) -> float:
         """Depth of the pallet behind a detected face (its size along the fork direction).
@@ -267,24 +275,35 @@ class PalletDetector:
         return self._result(detections, rejected, floor, timer, t_start, len(clusters), warnings)
 
     def _floor(self, prep: PreparedFrame, warnings: list[str]) -> tuple[FloorEstimate, FloorNoise]:
-        """The frame's floor: tracked from the previous frame's when ``floor.track`` is on and
-        that floor holds, else as :func:`estimate_floor` gives it."""
+        """The frame's floor: as :func:`estimate_floor` gives it, or with ``floor.track`` on,
+        refined from the previous frame's. When too little floor is near that one (docking up
+        close to a load, an occluder), it is held as it was for up to ``track_hold_frames``
+        frames: a fresh fit on a view without floor finds another plane. When the floor moved
+        more than a frame's step, or the hold runs out, it is fitted afresh."""
         fc = self.config.floor
         if not fc.track:
             return estimate_floor(prep, fc)
         shape = prep.depth.shape if prep.depth is not None else None
         key = (prep.organized, shape, prep.intrinsics)
         mounted = fc.mode == "mount" or (fc.mode == "auto" and prep.T_base_input is not None)
-        if self._floor_prior is not None and self._floor_key == key and not mounted:
-            got = track_floor(prep, fc, self._floor_prior)
-            if not isinstance(got, str):
-                self._floor_prior = got[0]
+        prior = self._floor_prior if self._floor_key == key and not mounted else None
+        if prior is not None:
+            got = track_floor(prep, fc, prior)
+            if not isinstance(got, TrackLost):
+                self._floor_prior, self._floor_noise, self._floor_held = got[0], got[1], 0
                 return got
-            warnings.append(f"floor track lost: {got}; fitted afresh")
+            if got.out_of_view and self._floor_held < fc.track_hold_frames:
+                self._floor_held += 1
+                warnings.append(
+                    f"floor out of view ({got.reason}): holding the previous floor"
+                    f" ({self._floor_held} of {fc.track_hold_frames} frames)"
+                )
+                return replace(prior, source="held", inliers=0), self._floor_noise
+            warnings.append(f"floor track lost: {got.reason}; fitted afresh")
         self.reset()
         floor, noise = estimate_floor(prep, fc)
         if floor.source == "fitted":
-            self._floor_prior, self._floor_key = floor, key
+            self._floor_prior, self._floor_noise, self._floor_key = floor, noise, key
         return floor, noise
 
     def _share_on_detected(

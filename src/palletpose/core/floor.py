@@ -24,6 +24,7 @@ from palletpose.types import FloorEstimate
 
 __all__ = [
     "FloorFitError",
+    "TrackLost",
     "estimate_floor",
     "fit_floor_ransac",
     "floor_from_mount",
@@ -275,21 +276,30 @@ def _noise_of(res: NDArray, z: NDArray) -> FloorNoise:
     return FloorNoise(max(0.0, float(coef[0])), max(0.0, float(coef[1])))
 
 
+@dataclass(frozen=True)
+class TrackLost:
+    """Why a tracked floor does not hold: ``out_of_view`` when too little floor is near the
+    previous one (up close to a load, occluded), else it moved more than a frame's step."""
+
+    reason: str
+    out_of_view: bool
+
+
 def track_floor(
     frame: PreparedFrame, config: FloorConfig, prior: FloorEstimate
-) -> tuple[FloorEstimate, FloorNoise] | str:
+) -> tuple[FloorEstimate, FloorNoise] | TrackLost:
     """The floor of ``frame`` refined from ``prior`` (the previous frame's), or why not.
 
     The refinement is the one a fitted floor gets (inliers within the range-dependent
     threshold, reweighted by the measured noise), started from ``prior`` on the samples a fit
     would draw. It does not hold, and the reason is returned, when its inliers fall below
-    ``min_inliers`` or below ``track_min_share`` of the prior's, or when the plane moved
-    more than ``track_max_step_deg`` or ``track_max_step_m`` (camera height) from ``prior``:
-    the previous floor is then out of view or the refinement slid onto another surface."""
+    ``min_inliers`` or when the plane moved more than ``track_max_step_deg`` or
+    ``track_max_step_m`` (camera height) from ``prior``: the previous floor is then out of
+    view or the refinement slid onto another surface."""
     rng = np.random.default_rng(config.seed)
     pts = _sample_floor_points(frame, config, rng)
     if len(pts) < max(3, config.min_inliers):
-        return f"only {len(pts)} floor samples (need {config.min_inliers})"
+        return TrackLost(f"only {len(pts)} floor samples (need {config.min_inliers})", True)
     rng_pts = np.linalg.norm(pts - frame.viewpoint, axis=1)
     thresh = config.inlier_m + config.inlier_quadratic * rng_pts**2
     order_r = np.argsort(rng_pts, kind="stable")
@@ -303,24 +313,23 @@ def track_floor(
     )
     count = int(mask_r.sum())
     if count < config.min_inliers:
-        return f"{count} floor inliers near the previous floor (need {config.min_inliers})"
-    if prior.inliers and count < config.track_min_share * prior.inliers:
-        return (
-            f"floor inliers fell from {prior.inliers} to {count}"
-            f" (below {config.track_min_share:g} of the previous)"
+        return TrackLost(
+            f"{count} floor inliers near the previous floor (need {config.min_inliers})", True
         )
     step_deg = float(np.degrees(np.arccos(np.clip(normal @ prior.normal, -1.0, 1.0))))
     if step_deg > config.track_max_step_deg:
-        return (
+        return TrackLost(
             f"floor tilted {step_deg:.2f} deg from the previous frame's"
-            f" (max {config.track_max_step_deg:g})"
+            f" (max {config.track_max_step_deg:g})",
+            False,
         )
     height = float(normal @ frame.viewpoint + offset)
     step_m = abs(height - prior.camera_height_m)
     if step_m > config.track_max_step_m:
-        return (
+        return TrackLost(
             f"camera height moved {step_m:.3f} m from the previous frame's"
-            f" (max {config.track_max_step_m:g})"
+            f" (max {config.track_max_step_m:g})",
+            False,
         )
     res = pts[order_r][mask_r] @ normal + offset
     fl = _describe(normal, offset, "tracked", count, float(np.sqrt(np.mean(res**2))))
