@@ -42,6 +42,17 @@ def test_config_params_round_trip() -> None:
     assert back == cfg and back.template.catalogue_file is None
 
 
+def test_a_node_tracks_the_floor_unless_told_not_to() -> None:
+    # A node serves one camera's stream: floor.track is on by default, and a parameter
+    # (or an explicit config) still decides.
+    assert config_from_params({}).floor.track is True
+    assert config_from_params({"detector.points.depth_max_m": 4.0}).floor.track is True
+    assert config_from_params({"detector.floor.track": False}).floor.track is False
+    assert config_from_params(config_to_params(DetectorConfig())).floor.track is False
+    shipped = yaml.safe_load((PKG / "config" / "params.yaml").read_text())
+    assert shipped["palletpose"]["ros__parameters"]["detector"]["floor"]["track"] is True
+
+
 def test_bad_parameters_name_the_parameter() -> None:
     with pytest.raises(MessageError) as e:
         config_from_params({"detector.points.depth_min_m": -1.0})

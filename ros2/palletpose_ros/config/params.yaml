@@ -34,7 +34,7 @@ palletpose:
         min_inliers: 200
         sample_points: 3000
         seed: 0
-        track: false
+        track: true
         track_max_step_deg: 3.0
         track_max_step_m: 0.05
         track_hold_frames: 15

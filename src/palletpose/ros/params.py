@@ -22,6 +22,7 @@ __all__ = [
     "config_to_params",
     "node_params",
     "params_yaml",
+    "ros_default_config",
     "split_params",
 ]
 
@@ -67,6 +68,17 @@ class NodeParams(BaseModel):
         return v
 
 
+def ros_default_config() -> DetectorConfig:
+    """The detector config a node starts from: the library's, with ``floor.track`` on, since
+    a node serves the stream of one camera (a mount from TF still takes precedence)."""
+    cfg = DetectorConfig()
+    cfg.floor.track = True
+    return cfg
+
+
+_ROS_DEFAULTS = {"floor": {"track": True}}  # what ros_default_config changes
+
+
 def _flatten(d: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
@@ -85,9 +97,10 @@ def config_to_params(cfg: DetectorConfig | None = None) -> dict[str, Any]:
 
 
 def config_from_params(params: Mapping[str, Any]) -> DetectorConfig:
-    """A config from dotted ``detector.*`` parameters (others are ignored)."""
+    """A config from dotted ``detector.*`` parameters (others are ignored); fields not
+    given keep :func:`ros_default_config`'s values."""
     defaults = DetectorConfig().model_dump(mode="json")
-    data: dict[str, Any] = {}
+    data: dict[str, Any] = {k: dict(v) for k, v in _ROS_DEFAULTS.items()}
     for key, value in params.items():
         if not key.startswith(PREFIX):
             continue
@@ -131,7 +144,7 @@ def params_yaml(
 ) -> str:
     """A ROS 2 params file with every parameter at its default (or the given) value."""
     nested: dict[str, Any] = dict((node or NodeParams()).model_dump(mode="json"))
-    nested["detector"] = _none_to_empty((cfg or DetectorConfig()).model_dump(mode="json"))
+    nested["detector"] = _none_to_empty((cfg or ros_default_config()).model_dump(mode="json"))
     return yaml.safe_dump({node_name: {"ros__parameters": nested}}, sort_keys=False)
 
 
