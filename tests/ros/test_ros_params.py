@@ -46,6 +46,7 @@ def test_a_node_tracks_the_floor_unless_told_not_to() -> None:
     # A node serves one camera's stream: floor.track is on by default, and a parameter
     # (or an explicit config) still decides.
     assert config_from_params({}).floor.track is True
+    assert config_to_params()["detector.floor.track"] is True  # what the rclpy node declares
     assert config_from_params({"detector.points.depth_max_m": 4.0}).floor.track is True
     assert config_from_params({"detector.floor.track": False}).floor.track is False
     assert config_from_params(config_to_params(DetectorConfig())).floor.track is False

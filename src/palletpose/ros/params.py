@@ -91,8 +91,9 @@ def _flatten(d: Mapping[str, Any], prefix: str) -> dict[str, Any]:
 
 
 def config_to_params(cfg: DetectorConfig | None = None) -> dict[str, Any]:
-    """``{"detector.points.depth_min_m": 0.3, ...}`` for every config field."""
-    cfg = cfg or DetectorConfig()
+    """``{"detector.points.depth_min_m": 0.3, ...}`` for every field of ``cfg`` (default:
+    :func:`ros_default_config`, what the node declares)."""
+    cfg = cfg or ros_default_config()
     return _flatten(cfg.model_dump(mode="json"), PREFIX)
 
 
