@@ -112,6 +112,18 @@ class FaceTemplate:
             return (0.0, self.height)
         return (max(p.h0 for p in self.pockets), min(p.h1 for p in self.pockets))
 
+    @cached_property
+    def rails(self) -> tuple[tuple[float, float], ...]:
+        """The h-intervals of boards that run across the whole face (deck and bottom boards,
+        cross boards): a face is solid there from one end to the other."""
+        tol = 0.01 * self.width
+        out = {
+            (r.h0, r.h1)
+            for r in self.solids
+            if r.s0 <= -self.width / 2 + tol and r.s1 >= self.width / 2 - tol
+        }
+        return tuple(sorted(out))
+
     @property
     def pocket_centers(self) -> list[tuple[float, float]]:
         return [p.center for p in self.pockets]

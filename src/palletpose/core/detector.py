@@ -9,6 +9,7 @@ time each stage took.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -42,6 +43,7 @@ from palletpose.core.pose import column_mask, fit_lateral_offset, measure_outer_
 from palletpose.core.roi import FrameCache, gather_evidence
 from palletpose.core.template import (
     FaceFrame,
+    RailGap,
     TemplateMatch,
     ViewSmear,
     agreement_at,
@@ -51,6 +53,7 @@ from palletpose.core.template import (
     generic_template,
     match_templates,
     prepare_kernels,
+    rail_gap,
 )
 from palletpose.geometry import yaw_deg_of
 from palletpose.types import (
@@ -70,6 +73,8 @@ _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue fac
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
 _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
 _SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
+_OVERLAP_SHARE = 0.2  # coplanar faces overlapping sideways by more of the narrower: one face
+_RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended there
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
@@ -411,8 +416,50 @@ class PalletDetector:
                 },
             )
 
+        def rail_gap_of(cand: TemplateMatch) -> RailGap:
+            gap = rail_gap(grid, cand.template, cand.s_center, tc.ignore_below_m)
+            if gap.width >= _RAIL_GAP_M:
+                rejected.append(
+                    reject_template(
+                        replace(
+                            cand,
+                            reason="the face's full-width boards are seen through from its end"
+                            " (widest open run, m)",
+                            value=gap.width,
+                            threshold=_RAIL_GAP_M,
+                        )
+                    )
+                )
+            return gap
+
+        def snapped(cand: TemplateMatch, gap: RailGap) -> TemplateMatch | None:
+            """``cand``'s template moved to end where the face does, if it passes there."""
+            t = cand.template
+            s_new = gap.face_end - gap.side * t.width / 2
+            pockets, cols, reason, _, _ = check_parts(grid, t, s_new, tc, view)
+            ag, cov = agreement_at(grid, t, s_new, tc, view)
+            if reason or ag < tc.min_score or cov < tc.min_coverage:
+                return None
+            if rail_gap(grid, t, s_new, tc.ignore_below_m).width >= _RAIL_GAP_M:
+                return None
+            return TemplateMatch(t, s_new, ag, cov, pockets, cols, True)
+
         def try_pose(m: TemplateMatch) -> bool:
+            # Placements whose boards run on past the face's end (one block period off on a
+            # face partly out of view) are dropped; if none of the others holds, they are
+            # tried again moved to end where the face does.
+            cands: list[TemplateMatch] = []
+            off: list[tuple[TemplateMatch, RailGap]] = []
             for cand in [m, *m.alternatives]:
+                gap = rail_gap_of(cand)
+                if gap.width < _RAIL_GAP_M:
+                    cands.append(cand)
+                else:
+                    off.append((cand, gap))
+            moved = (snapped(c, g) for c, g in off)
+            for cand in itertools.chain(cands, moved):
+                if cand is None:
+                    continue
                 with timer.stage("pose"):
                     det, rej = self._pose(
                         ev,
@@ -441,10 +488,14 @@ class PalletDetector:
             with timer.stage("template"):
                 generic = generic_template(grid, tc)
             for gt, s_center in generic:
+                # Catalogue detections whose span overlaps this reading's (as the final
+                # overlap suppression judges it): the generic reading is for faces no type
+                # explains, and on a face partly out of view it sees only a part.
                 overlapping = [
                     d
                     for d in detections
-                    if abs(float(lf_s(d, face, lf)) - s_center) < 0.5 * gt.width
+                    if (d.face_width_m + gt.width) / 2 - abs(float(lf_s(d, face, lf)) - s_center)
+                    > _OVERLAP_SHARE * min(d.face_width_m, gt.width)
                 ]
                 # A catalogue type whose measured width is off its own by more than a few
                 # centimetres, on a face whose generic reading has about that measured width,
@@ -948,7 +999,7 @@ def _suppress_overlapping(dets: list[Detection]) -> list[Detection]:
                 continue  # parallel but not coplanar (a pallet behind another)
             lateral = abs(off @ a.T_camera_pallet[:3, 1])
             overlap = (a.face_width_m + b.face_width_m) / 2 - lateral
-            if overlap > 0.2 * min(a.face_width_m, b.face_width_m):
+            if overlap > _OVERLAP_SHARE * min(a.face_width_m, b.face_width_m):
                 clash = True
                 break
         if not clash:

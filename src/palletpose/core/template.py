@@ -27,6 +27,7 @@ __all__ = [
     "Evidence",
     "EvidenceGrid",
     "FaceFrame",
+    "RailGap",
     "TemplateMatch",
     "ViewSmear",
     "agreement_at",
@@ -36,6 +37,7 @@ __all__ = [
     "evidence_grid",
     "generic_template",
     "match_templates",
+    "rail_gap",
     "ray_crossings",
 ]
 
@@ -526,6 +528,56 @@ def _part_fraction(
 
 def _box(ii: F64, r0: int, r1: int, c0: int, c1: int) -> float:
     return float(ii[r1, c1] - ii[r0, c1] - ii[r1, c0] + ii[r0, c0])
+
+
+@dataclass(frozen=True)
+class RailGap:
+    """The widest see-through run across a face's full-width boards from one end of a
+    template placement in (see :func:`rail_gap`): its width (m), which end (+1: the high-s
+    end) and the lateral coordinate where the face, by that run, ends."""
+
+    width: float
+    side: int = 0
+    face_end: float = float("nan")
+
+
+def rail_gap(grid: EvidenceGrid, tmpl: FaceTemplate, s_center: float, h_lo: float) -> RailGap:
+    """See-through across the face's full-width boards (:attr:`FaceTemplate.rails`) from an
+    end of the template's span in, by measured returns.
+
+    A face's deck or cross board runs from one end to the other, so rays that pass the plane
+    there mark space beyond the face's end. A template placed one block period off on a face
+    partly out of view matches its blocks and pockets as well as the true placement, but its
+    boards run on through that space. A run counts when no solid column lies between it and
+    that end of the span (holes inside a deck, ribbed plastic, do not end the face); missing
+    returns do not count as seen through (dropout), nor do rows below ``h_lo``."""
+    if grid.behind_weight is None or not tmpl.rails:
+        return RailGap(0.0)
+    c = grid.cell
+    ncol = grid.solid.shape[1]
+    k0 = max(0, int(np.floor((s_center - tmpl.width / 2 - grid.s0) / c)))
+    k1 = min(ncol, int(np.ceil((s_center + tmpl.width / 2 - grid.s0) / c)))
+    best = RailGap(0.0)
+    for h0, h1 in tmpl.rails:
+        r0 = max(int(np.ceil(max(h0, h_lo) / c - 1e-9)), 0)
+        r1 = min(int(np.floor(h1 / c + 1e-9)), grid.solid.shape[0])
+        if r1 <= r0 or k1 <= k0:
+            continue
+        S = grid.solid[r0:r1, k0:k1].sum(axis=0)
+        B = grid.behind_weight[r0:r1, k0:k1].sum(axis=0)
+        T = grid.through[r0:r1, k0:k1].sum(axis=0)
+        open_ = (B > S) & (B > 0.25)
+        solid = (S > T) & (S > 0.25)
+        step = np.diff(np.concatenate(([0], open_.astype(np.int8), [0])))
+        for a, b in zip(np.flatnonzero(step == 1), np.flatnonzero(step == -1), strict=True):
+            width = (b - a) * c
+            if width <= best.width:
+                continue
+            if not solid[b:].any():  # from the high-s end in: the face ends at column a
+                best = RailGap(width, 1, grid.s0 + (k0 + a) * c)
+            elif not solid[:a].any():
+                best = RailGap(width, -1, grid.s0 + (k0 + b) * c)
+    return best
 
 
 def check_parts(
