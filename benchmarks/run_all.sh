@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Reproduce the numbers of the performance issue's closing note:
-#   bash benchmarks/run_all.sh [OUT_DIR]        (default benchmarks/results; ~20 min)
+#   bash benchmarks/run_all.sh [OUT_DIR]        (default benchmarks/results; ~30 min)
 #
 # 1. all presets, 200 frames, 3 runs (every float is the median of the runs), Open3D included
 # 2. the same with PALLETPOSE_NO_NUMBA=1 (one run)
 # 3. streaming: 10 000 detect calls on d435, RSS every 500
+# 4. streams: 8 approach runs of 40 frames per preset, floor fitted and floor tracked
+#    (floor.track), then 10 000 tracked calls on d435 approach runs
 # Run it alone: the runs must not compete with each other (or with anything else) for the
 # two cores. `uptime` is recorded before and after every step.
 set -euo pipefail
@@ -31,4 +33,14 @@ load "after the --no-numba run"
 palletpose bench --preset d435 --frames 200 --stream 10000 --no-open3d --no-startup \
   --json "$OUT/stream.json" --markdown "$OUT/stream.md" | tee "$OUT/stream.txt"
 load "after streaming"
+for p in d435 oakd_pro tof; do
+  for t in no-track-floor track-floor; do
+    palletpose bench --preset "$p" --frames 320 --approach 8 "--$t" --stream 0 --no-open3d \
+      --no-startup --json "$OUT/approach_${p}_$t.json" | tee "$OUT/approach_${p}_$t.txt"
+  done
+done
+load "after the approach runs"
+palletpose bench --preset d435 --frames 200 --approach 5 --track-floor --stream 10000 \
+  --no-open3d --no-startup --json "$OUT/stream_tracked.json" | tee "$OUT/stream_tracked.txt"
+load "after the tracked stream"
 echo "results in $OUT/"
