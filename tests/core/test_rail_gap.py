@@ -41,6 +41,14 @@ def test_a_placement_one_period_off_sees_through_its_boards_and_knows_where_the_
     assert gap.side == 1 and gap.face_end == pytest.approx(0.4, abs=0.011)
     # Moved to end where the face does, the placement is the true one.
     assert gap.face_end - gap.side * tmpl.width / 2 == pytest.approx(true_c, abs=0.011)
+    # A far background that returns nothing in every other column still shows the view
+    # through; with measured returns in under a third of the run, it is taken for dropout.
+    beyond = np.flatnonzero(grid.s0 + (np.arange(grid.solid.shape[1]) + 0.5) * CELL > 0.4)
+    grid.behind_weight[:, beyond[::2]] = 0.0
+    assert rail_gap(grid, tmpl, true_c + 0.5275, 0.025).width == pytest.approx(0.3, abs=0.011)
+    grid.behind_weight[:, beyond] = 0.0
+    grid.behind_weight[:, beyond[::4]] = grid.through[:, beyond[::4]]
+    assert rail_gap(grid, tmpl, true_c + 0.5275, 0.025).width == 0.0
 
 
 def test_holes_inside_a_deck_and_dropout_do_not_end_a_face():

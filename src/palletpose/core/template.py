@@ -549,8 +549,9 @@ def rail_gap(grid: EvidenceGrid, tmpl: FaceTemplate, s_center: float, h_lo: floa
     there mark space beyond the face's end. A template placed one block period off on a face
     partly out of view matches its blocks and pockets as well as the true placement, but its
     boards run on through that space. A run counts when no solid column lies between it and
-    that end of the span (holes inside a deck, ribbed plastic, do not end the face); missing
-    returns do not count as seen through (dropout), nor do rows below ``h_lo``."""
+    that end of the span (holes inside a deck, ribbed plastic, do not end the face). Cells
+    without returns count only inside a run that measured returns show seen through over at
+    least a third (dropout alone is no view through); rows below ``h_lo`` do not count."""
     if grid.behind_weight is None or not tmpl.rails:
         return RailGap(0.0)
     c = grid.cell
@@ -566,12 +567,15 @@ def rail_gap(grid: EvidenceGrid, tmpl: FaceTemplate, s_center: float, h_lo: floa
         S = grid.solid[r0:r1, k0:k1].sum(axis=0)
         B = grid.behind_weight[r0:r1, k0:k1].sum(axis=0)
         T = grid.through[r0:r1, k0:k1].sum(axis=0)
-        open_ = (B > S) & (B > 0.25)
         solid = (S > T) & (S > 0.25)
+        # Seen through, by measured returns or by none (a far background often returns
+        # nothing); a run needs measured ones over a third of it, so dropout alone is no run.
+        open_ = ~solid & (T > 0.25)
+        seen = (B > S) & (B > 0.25)
         step = np.diff(np.concatenate(([0], open_.astype(np.int8), [0])))
         for a, b in zip(np.flatnonzero(step == 1), np.flatnonzero(step == -1), strict=True):
             width = (b - a) * c
-            if width <= best.width:
+            if width <= best.width or 3 * int(seen[a:b].sum()) < b - a:
                 continue
             if not solid[b:].any():  # from the high-s end in: the face ends at column a
                 best = RailGap(width, 1, grid.s0 + (k0 + a) * c)
