@@ -203,3 +203,23 @@ def test_pipeline_starts_a_fresh_floor_for_each_input():
         ).outcomes()
     ]
     assert [r["floor"]["source"] for r in records] == ["fitted", "tracked", "tracked"] * 2
+
+
+def test_a_stream_of_clouds_is_tracked_too():
+    from palletpose.core.points import ray_table
+    from palletpose.types import PointCloudFrame
+
+    cfg = DetectorConfig()
+    cfg.floor.track = True
+    det = PalletDetector(cfg)
+    out = []
+    for seed, cam_h in ((0, 0.50), (1, 0.51)):  # the camera rises 1 cm between the clouds
+        frame = render_case(Case("epal", "short", 2.0, 0.0, 5.0, cam_h, 8.0), "default", seed)
+        d = frame.depth
+        rays = ray_table(frame.intrinsics)
+        pts = np.stack([rays[..., 0] * d, rays[..., 1] * d, d], axis=-1)[d > 0]
+        r = det.detect(PointCloudFrame(pts))
+        out.append((r.floor.source, r.floor.camera_height_m, len(r.detections)))
+    assert [o[0] for o in out] == ["fitted", "tracked"]
+    assert out[1][1] == pytest.approx(0.51, abs=0.005)
+    assert out[0][2] == out[1][2] == 1
