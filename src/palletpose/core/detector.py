@@ -46,14 +46,14 @@ from palletpose.core.template import (
     RailGap,
     TemplateMatch,
     ViewSmear,
-    agreement_at,
-    check_parts,
     classified_grid,
     classify,
     generic_template,
+    match_at,
     match_templates,
     prepare_kernels,
     rail_gap,
+    run_arrays,
 )
 from palletpose.geometry import yaw_deg_of
 from palletpose.types import (
@@ -435,14 +435,12 @@ class PalletDetector:
         def snapped(cand: TemplateMatch, gap: RailGap) -> TemplateMatch | None:
             """``cand``'s template moved to end where the face does, if it passes there."""
             t = cand.template
-            s_new = gap.face_end - gap.side * t.width / 2
-            pockets, cols, reason, _, _ = check_parts(grid, t, s_new, tc, view)
-            ag, cov = agreement_at(grid, t, s_new, tc, view)
-            if reason or ag < tc.min_score or cov < tc.min_coverage:
+            moved = match_at(grid, t, gap.face_end - gap.side * t.width / 2, tc, view)
+            if not moved.passed or moved.coverage < tc.min_coverage:
                 return None
-            if rail_gap(grid, t, s_new, tc.ignore_below_m).width >= _RAIL_GAP_M:
+            if rail_gap(grid, t, moved.s_center, tc.ignore_below_m).width >= _RAIL_GAP_M:
                 return None
-            return TemplateMatch(t, s_new, ag, cov, pockets, cols, True)
+            return moved
 
         def try_pose(m: TemplateMatch) -> bool:
             # Placements whose boards run on past the face's end (one block period off on a
@@ -511,15 +509,7 @@ class PalletDetector:
                 ]
                 if overlapping and len(misfit) < len(overlapping):
                     continue
-                pockets, cols, reason, value, thr = check_parts(grid, gt, s_center, tc, view)
-                ag, cov = agreement_at(grid, gt, s_center, tc, view)
-                m = TemplateMatch(gt, s_center, ag, cov, pockets, cols, False)
-                if reason:
-                    m.reason, m.value, m.threshold = reason, value, thr
-                elif ag < tc.min_score:
-                    m.reason, m.value, m.threshold = "template agreement too low", ag, tc.min_score
-                else:
-                    m.passed = True
+                m = match_at(grid, gt, s_center, tc, view)
                 if m.passed:
                     n_before = len(detections)
                     try_pose(m)
@@ -928,8 +918,8 @@ def _widest_opening(grid) -> float:
     n = len(col_solid)
     first, last = int(np.argmax(col_solid)), n - 1 - int(np.argmax(col_solid[::-1]))
     # Runs of open columns [start, end) with a solid column left of start and at or after end.
-    step = np.diff(np.concatenate(([0], col_open.astype(np.int8), [0])))
-    starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
+    v, starts, ends = run_arrays(col_open)
+    starts, ends = starts[v], ends[v]
     flanked = (starts > first) & (ends <= last)
     return float((ends - starts)[flanked].max()) * c if flanked.any() else 0.0
 

@@ -75,6 +75,41 @@ def _describe(normal: F64, offset: float, source: str, inliers: int, rms: float)
     )
 
 
+def _range_and_threshold(
+    pts: NDArray, viewpoint: F64, config: FloorConfig
+) -> tuple[NDArray, NDArray]:
+    """Each sample's range and its inlier distance (grows with range² for stereo noise)."""
+    rng_pts = np.linalg.norm(pts - viewpoint, axis=1)
+    return rng_pts, config.inlier_m + config.inlier_quadratic * rng_pts**2
+
+
+def _by_range(
+    pts: NDArray, rng_pts: NDArray, thresh: NDArray
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Order (stable), points, ranges and thresholds sorted by range, as the refinement
+    wants them: its noise model's range bins are then contiguous runs."""
+    order_r = np.argsort(rng_pts, kind="stable")
+    return (
+        order_r,
+        np.ascontiguousarray(pts[order_r], dtype=np.float64),
+        np.ascontiguousarray(rng_pts[order_r], dtype=np.float64),
+        np.ascontiguousarray(thresh[order_r], dtype=np.float64),
+    )
+
+
+def _estimate(
+    frame: PreparedFrame, normal: F64, offset: float, source: str, inlier_pts: NDArray
+) -> FloorEstimate:
+    """The estimate of a fitted or tracked floor, with the fit's rms and the camera height."""
+    res = inlier_pts @ normal + offset
+    rms = float(np.sqrt(np.mean(res**2))) if len(res) else 0.0
+    fl = _describe(normal, offset, source, len(res), rms)
+    if not frame.organized:
+        fl.pitch_deg = fl.roll_deg = 0.0  # only meaningful for an optical camera
+    fl.camera_height_m = float(normal @ frame.viewpoint + offset)
+    return fl
+
+
 def _sample_floor_points(
     frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
 ) -> NDArray:
@@ -122,8 +157,7 @@ def _fit_floor(
     n_pts = len(pts)
     if n_pts < max(3, config.min_inliers):
         raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
-    rng_pts = np.linalg.norm(pts - viewpoint, axis=1)
-    thresh = config.inlier_m + config.inlier_quadratic * rng_pts**2
+    rng_pts, thresh = _range_and_threshold(pts, viewpoint, config)
     K = config.iterations
     idx = rng.integers(0, n_pts, size=(K, 3))
     a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
@@ -172,12 +206,8 @@ def _fit_floor(
             break
         if all(n[k] @ n[j] < np.cos(np.radians(0.5)) or abs(off[k] - off[j]) > 0.01 for j in seeds):
             seeds.append(k)
-    # Refinement works on the points in range order: the noise model's range bins are then
-    # contiguous runs, with no sort per iteration.
-    order_r = np.argsort(rng_pts, kind="stable")
-    pts_r = np.ascontiguousarray(pts[order_r], dtype=np.float64)
-    rng_r = np.ascontiguousarray(rng_pts[order_r], dtype=np.float64)
-    thr_r = np.ascontiguousarray(thresh[order_r], dtype=np.float64)
+    # Refinement works on the points in range order: no sort per iteration.
+    order_r, pts_r, rng_r, thr_r = _by_range(pts, rng_pts, thresh)
     refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
     pts, rng_pts = pts_r, rng_r
     sig = refined[0][3].sigma(rng_pts)
@@ -300,13 +330,11 @@ def track_floor(
     pts = _sample_floor_points(frame, config, rng)
     if len(pts) < max(3, config.min_inliers):
         return TrackLost(f"only {len(pts)} floor samples (need {config.min_inliers})", True)
-    rng_pts = np.linalg.norm(pts - frame.viewpoint, axis=1)
-    thresh = config.inlier_m + config.inlier_quadratic * rng_pts**2
-    order_r = np.argsort(rng_pts, kind="stable")
+    _, pts_r, rng_r, thr_r = _by_range(pts, *_range_and_threshold(pts, frame.viewpoint, config))
     normal, offset, mask_r, _, noise = _refine_floor(
-        np.ascontiguousarray(pts[order_r], dtype=np.float64),
-        np.ascontiguousarray(rng_pts[order_r], dtype=np.float64),
-        np.ascontiguousarray(thresh[order_r], dtype=np.float64),
+        pts_r,
+        rng_r,
+        thr_r,
         np.asarray(prior.normal, dtype=np.float64),
         float(prior.offset),
         frame.up_prior,
@@ -331,12 +359,7 @@ def track_floor(
             f" (max {config.track_max_step_m:g})",
             False,
         )
-    res = pts[order_r][mask_r] @ normal + offset
-    fl = _describe(normal, offset, "tracked", count, float(np.sqrt(np.mean(res**2))))
-    if not frame.organized:
-        fl.pitch_deg = fl.roll_deg = 0.0
-    fl.camera_height_m = height
-    return fl, noise
+    return _estimate(frame, normal, offset, "tracked", pts_r[mask_r]), noise
 
 
 def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEstimate, FloorNoise]:
@@ -349,10 +372,4 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
     rng = np.random.default_rng(config.seed)
     pts = _sample_floor_points(frame, config, rng)
     normal, offset, mask, noise = _fit_floor(pts, frame.up_prior, frame.viewpoint, config, rng)
-    res = pts[mask] @ normal + offset
-    rms = float(np.sqrt(np.mean(res**2))) if mask.any() else 0.0
-    fl = _describe(normal, offset, "fitted", int(mask.sum()), rms)
-    if not frame.organized:
-        fl.pitch_deg = fl.roll_deg = 0.0  # only meaningful for an optical camera
-    fl.camera_height_m = float(normal @ frame.viewpoint + offset)
-    return fl, noise
+    return _estimate(frame, normal, offset, "fitted", pts[mask]), noise

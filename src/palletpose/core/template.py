@@ -36,9 +36,11 @@ __all__ = [
     "classify",
     "evidence_grid",
     "generic_template",
+    "match_at",
     "match_templates",
     "rail_gap",
     "ray_crossings",
+    "run_arrays",
 ]
 
 F32 = NDArray[np.float32]
@@ -572,8 +574,8 @@ def rail_gap(grid: EvidenceGrid, tmpl: FaceTemplate, s_center: float, h_lo: floa
         # nothing); a run needs measured ones over a third of it, so dropout alone is no run.
         open_ = ~solid & (T > 0.25)
         seen = (B > S) & (B > 0.25)
-        step = np.diff(np.concatenate(([0], open_.astype(np.int8), [0])))
-        for a, b in zip(np.flatnonzero(step == 1), np.flatnonzero(step == -1), strict=True):
+        v, starts, ends = run_arrays(open_)
+        for a, b in zip(starts[v].tolist(), ends[v].tolist(), strict=True):
             width = (b - a) * c
             if width <= best.width or 3 * int(seen[a:b].sum()) < b - a:
                 continue
@@ -738,6 +740,27 @@ class _Rects:
     c0: NDArray[np.intp]
     c1: NDArray[np.intp]
     val: F64
+
+
+def match_at(
+    grid: EvidenceGrid,
+    tmpl: FaceTemplate,
+    s_center: float,
+    config: TemplateConfig,
+    view: ViewSmear | None = None,
+) -> TemplateMatch:
+    """``tmpl`` judged at one placement: agreement and coverage, the part checks, and
+    ``passed`` or the first failure (a part check, then the agreement)."""
+    pockets, cols, reason, value, thr = check_parts(grid, tmpl, s_center, config, view)
+    ag, cov = agreement_at(grid, tmpl, s_center, config, view)
+    m = TemplateMatch(tmpl, s_center, ag, cov, pockets, cols, False)
+    if reason:
+        m.reason, m.value, m.threshold = reason, value, thr
+    elif ag < config.min_score:
+        m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
+    else:
+        m.passed = True
+    return m
 
 
 def _rects_of(X: F64) -> _Rects:
@@ -985,8 +1008,8 @@ def match_templates(
     return accepted, rejected
 
 
-def _run_arrays(state: NDArray[np.int8]) -> tuple[NDArray, NDArray, NDArray]:
-    """Runs of equal values: (value, start, end) arrays, ends exclusive."""
+def run_arrays(state: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """Runs of equal values: (value, start, end) arrays, ends exclusive (int8 or bool)."""
     n = len(state)
     if n == 0:
         z = np.zeros(0, dtype=np.intp)
@@ -997,7 +1020,7 @@ def _run_arrays(state: NDArray[np.int8]) -> tuple[NDArray, NDArray, NDArray]:
 
 
 def _runs(state: NDArray[np.int8]) -> list[tuple[int, int, int]]:
-    v, a, b = _run_arrays(state)
+    v, a, b = run_arrays(state)
     return list(zip(v.tolist(), a.tolist(), b.tolist(), strict=True))
 
 
@@ -1016,7 +1039,7 @@ def _clean_states(
         return _k.clean_states(np.ascontiguousarray(state), max_gap, max_rib, max_crack)
     st = state.copy()
     for rule in ("gap", "rib", "crack", "gap"):
-        v, a, b = _run_arrays(st)
+        v, a, b = run_arrays(st)
         if len(v) < 3:
             continue
         mid, left, right = v[1:-1], v[:-2], v[2:]
