@@ -9,7 +9,6 @@ time each stage took.
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -446,18 +445,22 @@ class PalletDetector:
             # Placements whose boards run on past the face's end (one block period off on a
             # face partly out of view) are dropped; if none of the others holds, they are
             # tried again moved to end where the face does.
-            cands: list[TemplateMatch] = []
             off: list[tuple[TemplateMatch, RailGap]] = []
-            for cand in [m, *m.alternatives]:
-                gap = rail_gap_of(cand)
-                if gap.width < _RAIL_GAP_M:
-                    cands.append(cand)
-                else:
-                    off.append((cand, gap))
-            moved = (snapped(c, g) for c, g in off)
-            for cand in itertools.chain(cands, moved):
-                if cand is None:
-                    continue
+
+            def holding() -> Iterator[TemplateMatch]:
+                # Lazily: alternatives are judged only when the ones before them failed.
+                for cand in [m, *m.alternatives]:
+                    gap = rail_gap_of(cand)
+                    if gap.width < _RAIL_GAP_M:
+                        yield cand
+                    else:
+                        off.append((cand, gap))
+                for cand, gap in off:
+                    moved = snapped(cand, gap)
+                    if moved is not None:
+                        yield moved
+
+            for cand in holding():
                 with timer.stage("pose"):
                     det, rej = self._pose(
                         ev,
