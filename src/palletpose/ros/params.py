@@ -68,15 +68,14 @@ class NodeParams(BaseModel):
         return v
 
 
+# Where a node's defaults differ from the library's: a node serves the stream of one camera,
+# so the floor is tracked (a mount from TF still takes precedence).
+_ROS_DEFAULTS = {"floor": {"track": True}}
+
+
 def ros_default_config() -> DetectorConfig:
-    """The detector config a node starts from: the library's, with ``floor.track`` on, since
-    a node serves the stream of one camera (a mount from TF still takes precedence)."""
-    cfg = DetectorConfig()
-    cfg.floor.track = True
-    return cfg
-
-
-_ROS_DEFAULTS = {"floor": {"track": True}}  # what ros_default_config changes
+    """The detector config a node starts from: the library's, with ``floor.track`` on."""
+    return DetectorConfig.model_validate(_ROS_DEFAULTS)
 
 
 def _flatten(d: Mapping[str, Any], prefix: str) -> dict[str, Any]:
