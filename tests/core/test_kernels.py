@@ -142,6 +142,35 @@ def test_face_line_ransac_matches_numpy(monkeypatch):
         for a, b in zip(pa, pb, strict=True):
             assert np.allclose(a.normal, b.normal, atol=1e-9) and abs(a.offset - b.offset) < 1e-9
             assert np.array_equal(a.inliers, b.inliers)
+            assert abs(a.view_angle_deg - b.view_angle_deg) < 1e-9
+
+
+def test_opening_and_voxel_gap_match_numpy(monkeypatch):
+    from palletpose.core import detector as D
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(9)
+    for trial in range(60):
+        ncol = int(rng.integers(1, 160))
+        nrow = int(rng.integers(1, 22))  # some grids end below the pocket band
+        # Blocky columns: solid runs, seen-through runs, unobserved ones, a little noise.
+        width = int(rng.integers(1, 12))
+        state = rng.integers(0, 3, size=ncol // width + 1).repeat(width)[:ncol]
+        S = np.where(
+            state == 1, rng.uniform(0.2, 3, (nrow, ncol)), rng.uniform(0, 0.3, (nrow, ncol))
+        )
+        B = np.where(
+            state == 2, rng.uniform(0.2, 3, (nrow, ncol)), rng.uniform(0, 0.3, (nrow, ncol))
+        )
+        grid = Tm.EvidenceGrid(S, B, 0.0, 0.01)
+        s = rng.uniform(-1, 1, int(rng.integers(0, 300)))
+        h = rng.uniform(0, 0.12, len(s)).astype(np.float32)
+        h[: len(h) // 4] = np.float32(0.03)  # exactly on the band's edge
+        got = []
+        for numba in (True, False):
+            monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+            got.append((D._widest_opening(grid), D._widest_pocket_gap(s, h)))
+        assert got[0] == got[1], trial
 
 
 def test_classified_grid_matches_numpy(monkeypatch):

@@ -42,6 +42,8 @@ __all__ = [
     "sanitize_depth",
     "score_templates",
     "template_scores",
+    "widest_band_gap",
+    "widest_opening",
 ]
 
 HAVE_NUMBA = False
@@ -763,7 +765,8 @@ if HAVE_NUMBA:
         (ii, jj) facing the viewpoint within the gate, the MSAC best, two refits on its
         inliers. Returns (status, value, normal, offset, inlier mask); status 0 found, 1 all
         pairs too short (value: longest), 2 none within the gate (value: smallest angle,
-        deg), 3 too few inliers (value: count); and the best hypothesis' anchor point."""
+        deg), 3 too few inliers (value: count); the best hypothesis' anchor point; and for
+        status 0 the inliers' span along the line and the view angle from their centre."""
         N = ab.shape[0]
         K = len(ii)
         nrm = np.empty((K, 2))
@@ -805,10 +808,10 @@ if HAVE_NUMBA:
         mask = np.zeros(N, np.bool_)
         empty = np.zeros(2)
         if not any_ok:
-            return 1, longest, empty, 0.0, mask, empty
+            return 1, longest, empty, 0.0, mask, empty, 0.0, 0.0
         if nk == 0:
             deg = np.degrees(np.arccos(min(max(best_cos, -1.0), 1.0)))
-            return 2, deg, empty, 0.0, mask, empty
+            return 2, deg, empty, 0.0, mask, empty, 0.0, 0.0
         cost, count = msac_costs(ab, nrm[:nk], offs[:nk], thr)
         b = 0
         for t in range(1, nk):
@@ -816,7 +819,7 @@ if HAVE_NUMBA:
                 b = t
         anchor = np.array([ab[src[b], 0], ab[src[b], 1]])
         if count[b] < min_inliers:
-            return 3, float(count[b]), empty, 0.0, mask, anchor
+            return 3, float(count[b]), empty, 0.0, mask, anchor, 0.0, 0.0
         n = nrm[b].copy()
         off = offs[b]
         for i in range(N):
@@ -832,7 +835,33 @@ if HAVE_NUMBA:
                 cnt += mask[i]
             if cnt < 3:
                 break
-        return 0, 0.0, n, off, mask, anchor
+        # The plane's extent along itself and the angle from its inliers' centre to the
+        # viewpoint (the gates ``fit_face_planes`` applies).
+        lo = np.inf
+        hi = -np.inf
+        cx = 0.0
+        cy = 0.0
+        cnt = 0
+        for i in range(N):
+            if mask[i]:
+                p = ab[i, 0] * n[1] - ab[i, 1] * n[0]
+                lo = min(lo, p)
+                hi = max(hi, p)
+                cx += ab[i, 0]
+                cy += ab[i, 1]
+                cnt += 1
+        if cnt > 0:
+            span = hi - lo
+            cx /= cnt
+            cy /= cnt
+        else:
+            span = 0.0
+            cx, cy = anchor[0], anchor[1]
+        tx = vp[0] - cx
+        ty = vp[1] - cy
+        cos_v = (n[0] * tx + n[1] * ty) / (np.sqrt(tx * tx + ty * ty) + 1e-12)
+        ang = np.degrees(np.arccos(min(max(cos_v, -1.0), 1.0)))
+        return 0, 0.0, n, off, mask, anchor, span, ang
 
     @njit
     def face_thresholds(rng, missing, inlier_m, quad, t_max):  # pragma: no cover - compiled
@@ -1157,6 +1186,73 @@ if HAVE_NUMBA:
             out[order[m]] = _pairwise_mean(best, k)
         return out
 
+    @njit
+    def widest_opening(S, B, r0s, r1s, cell):  # pragma: no cover - compiled
+        """``detector._widest_opening`` on the solid ``S`` and through ``B`` grids, bands of
+        rows [r0s[i], r1s[i]) (same row order of summation as numpy's ``sum(axis=0)``)."""
+        nr, nc = S.shape
+        col_open = np.zeros(nc, np.bool_)
+        col_solid = np.zeros(nc, np.bool_)
+        for i in range(len(r0s)):
+            a, b = r0s[i], min(r1s[i], nr)
+            for c in range(nc):
+                s = 0.0
+                t = 0.0
+                for r in range(a, b):
+                    s += S[r, c]
+                    t += B[r, c]
+                if t > s and t > 0.25:
+                    col_open[c] = True
+                if s > t and s > 0.25:
+                    col_solid[c] = True
+        first = -1
+        last = -1
+        any_open = False
+        for c in range(nc):
+            if col_solid[c]:
+                if first < 0:
+                    first = c
+                last = c
+            any_open = any_open or col_open[c]
+        if first < 0 or not any_open:
+            return 0.0
+        best = -1
+        c = 0
+        while c < nc:
+            if col_open[c]:
+                start = c
+                while c < nc and col_open[c]:
+                    c += 1
+                if start > first and c <= last and c - start > best:
+                    best = c - start
+            else:
+                c += 1
+        return float(best) * cell if best >= 0 else 0.0
+
+    @njit
+    def widest_band_gap(s, h, lo, hi):  # pragma: no cover - compiled
+        """``detector._widest_pocket_gap``: widest step between sorted ``s`` of the samples
+        with ``lo <= h <= hi`` (inf with fewer than two)."""
+        m = 0
+        for i in range(len(h)):
+            if h[i] >= lo and h[i] <= hi:
+                m += 1
+        if m < 2:
+            return np.inf
+        v = np.empty(m, s.dtype)
+        j = 0
+        for i in range(len(h)):
+            if h[i] >= lo and h[i] <= hi:
+                v[j] = s[i]
+                j += 1
+        v.sort()
+        best = v[1] - v[0]
+        for i in range(2, m):
+            d = v[i] - v[i - 1]
+            if d > best:
+                best = d
+        return float(best)
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1166,3 +1262,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     part_integrals = None  # type: ignore[assignment]
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
+    widest_opening = widest_band_gap = None  # type: ignore[assignment]

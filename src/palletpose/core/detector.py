@@ -9,6 +9,7 @@ time each stage took.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -74,6 +75,7 @@ _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that p
 _SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
 _OVERLAP_SHARE = 0.2  # coplanar faces overlapping sideways by more of the narrower: one face
 _RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended there
+_OPENING_BANDS = ((0.03, 0.05), (0.05, 0.09))  # m above the base: where every pocket is open
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
 
@@ -900,6 +902,16 @@ def _em_face_line(
     return n, off, sigma
 
 
+@functools.lru_cache(maxsize=8)
+def _opening_rows(cell: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Grid rows [r0, r1) of the opening bands at this cell size."""
+    rows = [
+        (round(h0 / cell), max(round(h0 / cell) + 1, round(h1 / cell))) for h0, h1 in _OPENING_BANDS
+    ]
+    r0s, r1s = np.array(rows, dtype=np.int64).T
+    return np.ascontiguousarray(r0s), np.ascontiguousarray(r1s)
+
+
 def _widest_opening(grid) -> float:
     """Widest seen-through run low on the face that has solid cells on both sides.
 
@@ -908,10 +920,12 @@ def _widest_opening(grid) -> float:
     skip template matching.
     """
     c = grid.cell
+    r0s, r1s = _opening_rows(c)
+    if _k.HAVE_NUMBA:
+        return _k.widest_opening(grid.solid, grid.through, r0s, r1s, float(c))
     col_open = np.zeros(grid.solid.shape[1], dtype=bool)
     col_solid = np.zeros_like(col_open)
-    for h0, h1 in ((0.03, 0.05), (0.05, 0.09)):
-        r0, r1 = round(h0 / c), max(round(h0 / c) + 1, round(h1 / c))
+    for r0, r1 in zip(r0s.tolist(), r1s.tolist(), strict=True):
         S = grid.solid[r0:r1].sum(axis=0)
         B = grid.through[r0:r1].sum(axis=0)
         col_open |= (B > S) & (B > 0.25)
@@ -934,6 +948,9 @@ def _widest_pocket_gap(s: NDArray, h: NDArray) -> float:
     wall, slab or carton side does not, and is dropped before any per-pixel work. Holes from
     dropout or occlusion pass, so the check only spares work, never a pallet.
     """
+    if _k.HAVE_NUMBA:
+        # The bounds in h's own precision, as numpy compares them.
+        return _k.widest_band_gap(s, h, h.dtype.type(0.03), h.dtype.type(0.09))
     band = (h >= 0.03) & (h <= 0.09)
     if band.sum() < 2:
         return float("inf")  # nothing to judge by: let the full test decide

@@ -91,6 +91,7 @@ def fit_face_planes(
     planes: list[FacePlane] = []
     notes: list[tuple[str, float, float]] = []
     cos_gate = np.cos(np.radians(config.max_angle_deg))
+    vp_ab = np.asarray(viewpoint_ab, dtype=np.float64)
     for _ in range(config.max_planes):
         if len(remaining) < config.min_inliers:
             if not planes:
@@ -106,21 +107,23 @@ def fit_face_planes(
         j = generator.integers(0, n_pts, K)
         min_len = min(0.1, 0.5 * min_span_m)
         if _k.HAVE_NUMBA:
-            status, value, normal, offset, mask, anchor = _k.face_line_ransac(
+            status, value, normal, offset, mask, anchor, span, ang = _k.face_line_ransac(
                 np.ascontiguousarray(ab),
                 np.asarray(thr, dtype=np.float64),
                 i,
                 j,
-                np.asarray(viewpoint_ab, dtype=np.float64),
+                vp_ab,
                 float(cos_gate),
                 min_len,
                 config.min_inliers,
             )
-            offset = float(offset)
+            offset, span, ang = float(offset), float(span), float(ang)
         else:
             status, value, normal, offset, mask, anchor = _ransac_round(
                 ab, thr, i, j, viewpoint_ab, cos_gate, min_len, config.min_inliers
             )
+            if status == 0:
+                span, ang = _span_and_view_angle(ab[mask], normal, anchor, viewpoint_ab)
         if status == 1:
             notes.append(("candidate too small for a face line", float(value), 0.1))
             break
@@ -132,12 +135,6 @@ def fit_face_planes(
                 notes.append(("face plane has too few inliers", float(value), config.min_inliers))
             break
         members = remaining[mask]
-        span = float(np.ptp(ab[mask] @ np.array([normal[1], -normal[0]]))) if mask.any() else 0.0
-        c = ab[mask].mean(axis=0) if mask.any() else anchor
-        tv = viewpoint_ab - c
-        ang = float(
-            np.degrees(np.arccos(np.clip(normal @ tv / (np.linalg.norm(tv) + 1e-12), -1, 1)))
-        )
         if (
             span >= min_span_m
             and ang <= config.max_angle_deg
@@ -151,6 +148,18 @@ def fit_face_planes(
                 notes.append(("face plane narrower than a pallet face", span, min_span_m))
         remaining = remaining[~mask]
     return planes, notes
+
+
+def _span_and_view_angle(
+    inl: F64, normal: F64, anchor: F64, viewpoint_ab: F64
+) -> tuple[float, float]:
+    """Extent of the inliers along the line, and the angle between the normal and the
+    direction from their centre to the viewpoint (deg)."""
+    span = float(np.ptp(inl @ np.array([normal[1], -normal[0]]))) if len(inl) else 0.0
+    c = inl.mean(axis=0) if len(inl) else anchor
+    tv = viewpoint_ab - c
+    cos_v = normal @ tv / (np.linalg.norm(tv) + 1e-12)
+    return span, float(np.degrees(np.arccos(np.clip(cos_v, -1, 1))))
 
 
 def _ransac_round(
