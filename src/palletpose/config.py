@@ -201,6 +201,13 @@ class TemplateConfig(_Section):
     ignore_below_m: float = Field(
         0.025, ge=0.0, description="rows this close to the floor are not scored (floor noise)"
     )
+    pixels_per_cell: float = Field(
+        2.0,
+        ge=0.0,
+        description="near faces of a depth image are sampled every k-th row and column, with "
+        "k the largest stride that keeps this many pixels per grid cell along each axis at "
+        "the face's nearest point; 0 samples every pixel",
+    )
 
 
 class WidthGateConfig(_Section):

@@ -81,6 +81,7 @@ palletpose:
         solid_sigma: 3.0
         missing_through_weight: 0.3
         ignore_below_m: 0.025
+        pixels_per_cell: 2.0
       width_gate:
         tolerance_m: 0.1
       pose:

@@ -201,6 +201,7 @@ if HAVE_NUMBA:
         r1,
         c0,
         c1,
+        stride,
         M,
         offset,
         far,
@@ -214,9 +215,10 @@ if HAVE_NUMBA:
         s_hi,
         h_max,
     ):  # pragma: no cover - compiled
-        """ROI pixels whose rays cross the face plane within [s_lo, s_hi] × [-0.02, h_max]:
-        crossing (s, h), signed distance, range, level coordinates, and no-return flag."""
-        cap = (r1 - r0) * (c1 - c0)
+        """ROI pixels (every ``stride``-th row and column) whose rays cross the face plane
+        within [s_lo, s_hi] × [-0.02, h_max]: crossing (s, h), signed distance, range, level
+        coordinates, and no-return flag."""
+        cap = ((r1 - r0 + stride - 1) // stride) * ((c1 - c0 + stride - 1) // stride)
         s_out = np.empty(cap, np.float32)
         h_out = np.empty(cap, np.float32)
         d_out = np.empty(cap, np.float32)
@@ -225,8 +227,8 @@ if HAVE_NUMBA:
         miss = np.empty(cap, np.bool_)
         f_o = vp[0] * fn[0] + vp[1] * fn[1] + foff
         n = 0
-        for r in range(r0, r1):
-            for c in range(c0, c1):
+        for r in range(r0, r1, stride):
+            for c in range(c0, c1, stride):
                 z = depth[r, c]
                 missing = z <= 0
                 if missing:

@@ -362,7 +362,8 @@ class PalletDetector:
                 )
             ]
         with timer.stage("evidence"):
-            ev = gather_evidence(cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX)
+            stride = _evidence_stride(cache.frame, inlier_cent, vp_level, tc)
+            ev = gather_evidence(cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX, stride)
             # No-return pixels sit far along their rays: their range says nothing, and they
             # take the median threshold of the others.
             t_model, t_med = _sample_thresholds(ev, cfg.face)
@@ -708,6 +709,22 @@ def verify_face(
         return support, None
     behind = (ev.dist[in_pocket] < -band) | ~measured[in_pocket]
     return support, float(np.mean(behind))
+
+
+def _evidence_stride(
+    frame: PreparedFrame, inlier_cent: NDArray[np.float32], vp_level: F64, tc
+) -> int:
+    """Pixel stride of a face's evidence: the largest that keeps ``tc.pixels_per_cell``
+    pixels per grid cell along each axis at the face's nearest voxel. Up close a cell spans
+    many pixels that add cost but no resolution (a face at 1 m: 4×4 D435 pixels per cell)."""
+    intr = frame.intrinsics
+    if not frame.organized or intr is None or tc.pixels_per_cell <= 0 or not len(inlier_cent):
+        return 1
+    # Range, not depth: a pixel's footprint is at most range / focal length.
+    d = inlier_cent.astype(np.float64) - vp_level
+    near = float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+    px_per_cell = tc.cell_m * min(intr.fx, intr.fy) / max(near, 1e-3)
+    return int(min(8, max(1, np.floor(px_per_cell / tc.pixels_per_cell))))
 
 
 def _sample_thresholds(ev, config) -> tuple[NDArray, float]:

@@ -66,8 +66,10 @@ def gather_evidence(
     s_lo: float,
     s_hi: float,
     h_max: float,
+    stride: int = 1,
 ) -> Evidence:
-    """Ray samples whose crossings fall in [s_lo, s_hi] × [0, h_max] of the face."""
+    """Ray samples whose crossings fall in [s_lo, s_hi] × [0, h_max] of the face; of a depth
+    image, the pixels of every ``stride``-th row and column."""
     frame, lf = cache.frame, cache.lf
     if frame.organized:
         assert frame.depth is not None and frame.rays is not None
@@ -88,6 +90,7 @@ def gather_evidence(
                 r1,
                 c0,
                 c1,
+                stride,
                 M,
                 float(lf.offset),
                 _FAR_M,
@@ -102,8 +105,8 @@ def gather_evidence(
                 float(h_max),
             )
             return Evidence(s, h, d, g, lv, miss)
-        z = frame.depth[r0:r1, c0:c1].ravel()
-        ray = frame.rays[r0:r1, c0:c1].reshape(-1, 2)
+        z = frame.depth[r0:r1:stride, c0:c1:stride].ravel()
+        ray = frame.rays[r0:r1:stride, c0:c1:stride].reshape(-1, 2)
         missing = z <= 0
         zz = np.where(missing, np.float32(_FAR_M), z)
         pts = np.stack([ray[:, 0] * zz, ray[:, 1] * zz, zz], axis=1)
