@@ -9,7 +9,6 @@ from conftest import Case, match, render_case, yaw_error_deg
 from palletpose import DetectorConfig, PalletDetector
 from palletpose.core import detector as D
 
-
 _STRIDE = D._evidence_stride
 
 

@@ -87,6 +87,28 @@ def test_refine_floor_matches_numpy(monkeypatch):
     )
 
 
+def test_floor_samples_and_range_order_match_numpy(frame, monkeypatch):
+    from palletpose.config import FloorConfig, PointsConfig
+    from palletpose.core import floor as F
+    from palletpose.core.points import prepare_frame
+
+    prep = prepare_frame(frame.to_depth_frame(mount=False), PointsConfig())
+    prep.depth[300:320, 100:400] = 0  # a patch without returns
+    cfg = FloorConfig()
+    got = []
+    for numba in (True, False):
+        monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+        pts = F._sample_floor_points(prep, cfg, np.random.default_rng(4))
+        got.append((pts, F._ranged(pts, prep.viewpoint, cfg)))
+    (pa, ((ra, ta), by_a)), (pb, ((rb, tb), by_b)) = got
+    assert pa.dtype == pb.dtype == np.float64 and len(pa) == cfg.sample_points
+    assert np.array_equal(pa, pb)
+    assert np.array_equal(ra, rb) and np.array_equal(ta, tb)
+    for x, y in zip(by_a, by_b, strict=True):
+        assert np.array_equal(x, y)
+    assert np.all(np.diff(by_a[2]) >= 0)  # in range order
+
+
 def test_template_scores_match_numpy(monkeypatch):
     from palletpose.core import template as Tm
 

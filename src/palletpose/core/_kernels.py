@@ -5,10 +5,12 @@ modules compute the same values and remain the fallback (``tests/core/test_kerne
 compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
-By stage: points ``sanitize_depth``; floor ``msac_costs``, ``refine_floor``; band
+By stage: points ``sanitize_depth``; floor ``lattice_pixels``, ``pixel_points``,
+``floor_by_range``, ``msac_costs``, ``refine_floor``; band
 ``band_select``; outliers ``knn_mean_distances``; face RANSAC ``face_line_ransac``
 (``msac_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
-(``em_face_line``), ``ray_crossings``, ``evidence_grid``; template ``grid_integrals``,
+(``em_face_line``), ``ray_crossings``, ``evidence_grid``, ``widest_opening``,
+``widest_band_gap``; template ``grid_integrals``,
 ``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
 (``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``.
 """
@@ -28,12 +30,15 @@ __all__ = [
     "evidence_grid",
     "face_line_ransac",
     "face_thresholds",
+    "floor_by_range",
     "gather_crossings",
     "grid_integrals",
     "knn_mean_distances",
     "lateral_sse",
+    "lattice_pixels",
     "msac_costs",
     "part_integrals",
+    "pixel_points",
     "polish_face",
     "rank_peaks",
     "ray_crossings",
@@ -1255,6 +1260,61 @@ if HAVE_NUMBA:
                 best = d
         return float(best)
 
+    @njit
+    def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled
+        """Rows and columns of the valid pixels of the lattice ``depth[r0::step, ::step]``,
+        in ``np.nonzero``'s (row-major) order."""
+        H, W = depth.shape
+        cap = ((H - r0 + step - 1) // step) * ((W + step - 1) // step)
+        rr = np.empty(cap, np.int64)
+        cc = np.empty(cap, np.int64)
+        n = 0
+        for r in range(r0, H, step):
+            for c in range(0, W, step):
+                if depth[r, c] > 0:
+                    rr[n] = r
+                    cc[n] = c
+                    n += 1
+        return rr[:n], cc[:n]
+
+    @njit
+    def pixel_points(depth, rays, rr, cc):  # pragma: no cover - compiled
+        """``PreparedFrame.points_at(rr, cc)`` (float32 products) as float64."""
+        out = np.empty((len(rr), 3))
+        for i in range(len(rr)):
+            z = depth[rr[i], cc[i]]
+            out[i, 0] = rays[rr[i], cc[i], 0] * z
+            out[i, 1] = rays[rr[i], cc[i], 1] * z
+            out[i, 2] = z
+        return out
+
+    @njit
+    def floor_by_range(pts, vp, inlier_m, quad):  # pragma: no cover - compiled
+        """``floor._range_and_threshold`` and ``floor._by_range`` in one pass: the stable
+        range order; points, ranges and inlier distances in that order; ranges and inlier
+        distances in the input's order."""
+        N = pts.shape[0]
+        rng = np.empty(N)
+        thr = np.empty(N)
+        for i in range(N):
+            d0 = pts[i, 0] - vp[0]
+            d1 = pts[i, 1] - vp[1]
+            d2 = pts[i, 2] - vp[2]
+            rng[i] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            thr[i] = inlier_m + quad * (rng[i] * rng[i])
+        order = np.argsort(rng, kind="mergesort")
+        p = np.empty((N, 3))
+        r = np.empty(N)
+        t = np.empty(N)
+        for k in range(N):
+            i = order[k]
+            p[k, 0] = pts[i, 0]
+            p[k, 1] = pts[i, 1]
+            p[k, 2] = pts[i, 2]
+            r[k] = rng[i]
+            t[k] = thr[i]
+        return order, p, r, t, rng, thr
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1265,3 +1325,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
+    lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]

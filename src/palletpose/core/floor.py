@@ -83,6 +83,22 @@ def _range_and_threshold(
     return rng_pts, config.inlier_m + config.inlier_quadratic * rng_pts**2
 
 
+def _ranged(
+    pts: NDArray, viewpoint: F64, config: FloorConfig
+) -> tuple[tuple[NDArray, NDArray], tuple[NDArray, NDArray, NDArray, NDArray]]:
+    """:func:`_range_and_threshold` and :func:`_by_range` of ``pts``."""
+    if _k.HAVE_NUMBA and len(pts):
+        order, p, r, t, rng_pts, thresh = _k.floor_by_range(
+            np.ascontiguousarray(pts, dtype=np.float64),
+            np.asarray(viewpoint, dtype=np.float64),
+            float(config.inlier_m),
+            float(config.inlier_quadratic),
+        )
+        return (rng_pts, thresh), (order, p, r, t)
+    rng_pts, thresh = _range_and_threshold(pts, viewpoint, config)
+    return (rng_pts, thresh), _by_range(pts, rng_pts, thresh)
+
+
 def _by_range(
     pts: NDArray, rng_pts: NDArray, thresh: NDArray
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -119,15 +135,18 @@ def _sample_floor_points(
         r0 = int(H * (1.0 - config.lower_fraction))
         # A regular lattice over the lower rows, then a random subset of the valid pixels.
         step = max(1, int(np.sqrt((H - r0) * W / (4.0 * config.sample_points))))
-        rows = np.arange(r0, H, step)
-        cols = np.arange(0, W, step)
-        sub = frame.depth[r0::step, ::step]
-        rr, cc = np.nonzero(sub > 0)
-        rr = rows[rr]
-        cc = cols[cc]
+        if _k.HAVE_NUMBA:
+            rr, cc = _k.lattice_pixels(frame.depth, r0, step)
+        else:
+            rr, cc = np.nonzero(frame.depth[r0::step, ::step] > 0)
+            rr = np.arange(r0, H, step)[rr]
+            cc = np.arange(0, W, step)[cc]
         if len(rr) > config.sample_points:
             pick = rng.choice(len(rr), config.sample_points, replace=False)
             rr, cc = rr[pick], cc[pick]
+        if _k.HAVE_NUMBA:
+            assert frame.rays is not None
+            return _k.pixel_points(frame.depth, frame.rays, rr, cc)
         return frame.points_at(rr, cc).astype(np.float64)
     assert frame.points is not None
     pts = frame.points
@@ -157,7 +176,7 @@ def _fit_floor(
     n_pts = len(pts)
     if n_pts < max(3, config.min_inliers):
         raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
-    rng_pts, thresh = _range_and_threshold(pts, viewpoint, config)
+    (rng_pts, thresh), by_range = _ranged(pts, viewpoint, config)
     K = config.iterations
     idx = rng.integers(0, n_pts, size=(K, 3))
     a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
@@ -207,7 +226,7 @@ def _fit_floor(
         if all(n[k] @ n[j] < np.cos(np.radians(0.5)) or abs(off[k] - off[j]) > 0.01 for j in seeds):
             seeds.append(k)
     # Refinement works on the points in range order: no sort per iteration.
-    order_r, pts_r, rng_r, thr_r = _by_range(pts, rng_pts, thresh)
+    order_r, pts_r, rng_r, thr_r = by_range
     refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
     pts, rng_pts = pts_r, rng_r
     sig = refined[0][3].sigma(rng_pts)
@@ -330,7 +349,7 @@ def track_floor(
     pts = _sample_floor_points(frame, config, rng)
     if len(pts) < max(3, config.min_inliers):
         return TrackLost(f"only {len(pts)} floor samples (need {config.min_inliers})", True)
-    _, pts_r, rng_r, thr_r = _by_range(pts, *_range_and_threshold(pts, frame.viewpoint, config))
+    _, (_, pts_r, rng_r, thr_r) = _ranged(pts, frame.viewpoint, config)
     normal, offset, mask_r, _, noise = _refine_floor(
         pts_r,
         rng_r,
