@@ -195,6 +195,19 @@ def test_opening_and_voxel_gap_match_numpy(monkeypatch):
         assert got[0] == got[1], trial
 
 
+def test_median_matches_numpy():
+    rng = np.random.default_rng(11)
+    for trial in range(400):
+        n = int(rng.integers(1, 300))
+        dtype = np.float32 if trial % 2 else np.float64
+        x = rng.normal(0, 10.0 ** rng.uniform(-3, 1), n).astype(dtype)
+        if trial % 3 == 0:
+            x = np.round(x, 2).astype(dtype)  # ties, and even counts with equal middles
+        idx = rng.integers(0, n, int(rng.integers(1, 40)))
+        assert float(K.median(x)) == float(np.median(x)), trial
+        assert float(K.median_at(x, idx)) == float(np.median(x[idx])), trial
+
+
 def test_classified_grid_matches_numpy(monkeypatch):
     from palletpose.core import template as Tm
 

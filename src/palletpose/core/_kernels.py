@@ -36,6 +36,8 @@ __all__ = [
     "knn_mean_distances",
     "lateral_sse",
     "lattice_pixels",
+    "median",
+    "median_at",
     "msac_costs",
     "part_integrals",
     "pixel_points",
@@ -1315,6 +1317,16 @@ if HAVE_NUMBA:
             t[k] = thr[i]
         return order, p, r, t, rng, thr
 
+    @njit
+    def median(x):  # pragma: no cover - compiled
+        """``np.median`` of a 1-D array without numpy's per-call overhead (same value)."""
+        return np.median(x)
+
+    @njit
+    def median_at(x, idx):  # pragma: no cover - compiled
+        """``np.median(x[idx])``."""
+        return np.median(x[idx])
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1326,3 +1338,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]
+    median = median_at = None  # type: ignore[assignment]

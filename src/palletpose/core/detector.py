@@ -264,7 +264,7 @@ class PalletDetector:
                             )
                         )
                         continue
-                ref = float(np.median(refs[members]))
+                ref = _median(refs, members)
                 dets, rejs = self._examine_plane(
                     cache, lf, vp_level, plane, cent[members], ref, cl.index, timer, prep.forward
                 )
@@ -348,7 +348,8 @@ class PalletDetector:
         s_lo = float(s_vox.min()) - 0.15
         s_hi = float(s_vox.max()) + 0.15
         # Bound now: the face is polished below, and the centre is that of the RANSAC face.
-        center = _Centre(lf, lambda f=face: f.point(float(np.median(s_vox)), 0.07))
+        s_mid = _median(s_vox)
+        center = _Centre(lf, lambda f=face: f.point(s_mid, 0.07))
         gap = _widest_pocket_gap(s_vox, inlier_cent[:, 2] - np.float32(ref))
         if gap < _MIN_VOXEL_GAP_M:
             return [], [
@@ -384,7 +385,7 @@ class PalletDetector:
             grid = classified_grid(
                 ev, sigma, tc.missing_through_weight, s_lo, s_hi, _GRID_H_MAX, tc.cell_m
             )
-            view = view_smear(face, vp_level, sigma, s_mid=float(np.median(s_vox)))
+            view = view_smear(face, vp_level, sigma, s_mid=s_mid)
         opening = _widest_opening(grid)
         if opening < _MIN_VOXEL_GAP_M:
             return [], [
@@ -709,6 +710,14 @@ def verify_face(
         return support, None
     behind = (ev.dist[in_pocket] < -band) | ~measured[in_pocket]
     return support, float(np.mean(behind))
+
+
+def _median(x: NDArray, idx: NDArray[np.intp] | None = None) -> float:
+    """``np.median(x[idx])`` (of all of ``x`` without ``idx``); compiled when numba is there,
+    where numpy's call costs more than the small arrays' median itself."""
+    if _k.HAVE_NUMBA and len(x) and (idx is None or len(idx)):
+        return float(_k.median(x) if idx is None else _k.median_at(x, idx))
+    return float(np.median(x if idx is None else x[idx]))
 
 
 def _evidence_stride(
