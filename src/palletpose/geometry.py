@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 __all__ = [
     "as_points",
     "check_transform",
+    "cross3",
     "invert_transform",
     "make_transform",
     "rot_x",
@@ -102,6 +103,14 @@ def unit(v: Any) -> F64:
     return v / np.where(n > 0, n, 1.0)
 
 
+def cross3(a: Any, b: Any) -> F64:
+    """Cross product of two 3-vectors: ``np.cross``'s value at a fraction of its cost (which
+    is mostly broadcasting set-up for such small inputs)."""
+    a0, a1, a2 = (float(x) for x in np.asarray(a, dtype=np.float64).reshape(3))
+    b0, b1, b2 = (float(x) for x in np.asarray(b, dtype=np.float64).reshape(3))
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def signed_angle_about(a: Any, b: Any, axis: Any) -> float:
     """Angle from ``a`` to ``b`` about ``axis`` (radians), both projected onto its plane."""
     axis = unit(axis)
@@ -109,7 +118,7 @@ def signed_angle_about(a: Any, b: Any, axis: Any) -> float:
     b = np.asarray(b, dtype=np.float64)
     a = a - axis * (a @ axis)
     b = b - axis * (b @ axis)
-    return float(np.arctan2(axis @ np.cross(a, b), a @ b))
+    return float(np.arctan2(axis @ cross3(a, b), a @ b))
 
 
 def yaw_deg_of(pallet_x: Any, floor_up: Any, view_dir: Any = (0.0, 0.0, 1.0)) -> float:

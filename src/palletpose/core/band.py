@@ -17,6 +17,7 @@ from palletpose.config import BandConfig, ClusterConfig, PointsConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.floor import FloorNoise
 from palletpose.core.points import PreparedFrame
+from palletpose.geometry import cross3
 from palletpose.types import FloorEstimate
 
 __all__ = ["BandPoints", "LevelFrame", "VoxelSet", "band_points", "level_frame", "voxelize"]
@@ -56,11 +57,11 @@ def level_frame(floor: FloorEstimate, forward: F64) -> LevelFrame:
     up = floor.normal / np.linalg.norm(floor.normal)
     f = forward - up * (forward @ up)
     if np.linalg.norm(f) < 1e-6:  # looking straight down: any horizontal axis will do
-        f = np.cross(up, [1.0, 0.0, 0.0])
+        f = cross3(up, [1.0, 0.0, 0.0])
         if np.linalg.norm(f) < 1e-6:
-            f = np.cross(up, [0.0, 1.0, 0.0])
+            f = cross3(up, [0.0, 1.0, 0.0])
     f = f / np.linalg.norm(f)
-    left = np.cross(up, f)
+    left = cross3(up, f)
     return LevelFrame(f, left, up, float(floor.offset))
 
 

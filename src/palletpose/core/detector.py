@@ -55,7 +55,7 @@ from palletpose.core.template import (
     rail_gap,
     run_arrays,
 )
-from palletpose.geometry import yaw_deg_of
+from palletpose.geometry import cross3, yaw_deg_of
 from palletpose.types import (
     DepthFrame,
     Detection,
@@ -627,7 +627,7 @@ class PalletDetector:
         n = f2.normal
         x_l = np.array([-n[0], -n[1], 0.0])
         z_l = np.array([0.0, 0.0, 1.0])
-        y_l = np.cross(z_l, x_l)
+        y_l = cross3(z_l, x_l)
         c_l = f2.point(s_c, tmpl.height / 2)
         x = lf.dir_from_level(x_l)
         y = lf.dir_from_level(y_l)

@@ -1014,8 +1014,14 @@ def run_arrays(state: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     if n == 0:
         z = np.zeros(0, dtype=np.intp)
         return z.astype(state.dtype), z, z
-    starts = np.flatnonzero(np.r_[True, state[1:] != state[:-1]])
-    ends = np.r_[starts[1:], n]
+    # (np.r_ would do, at several times the cost of the comparison on these short arrays)
+    change = np.empty(n, dtype=bool)
+    change[0] = True
+    np.not_equal(state[1:], state[:-1], out=change[1:])
+    starts = np.flatnonzero(change)
+    ends = np.empty_like(starts)
+    ends[:-1] = starts[1:]
+    ends[-1] = n
     return state[starts], starts, ends
 
 
