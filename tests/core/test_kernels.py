@@ -195,6 +195,31 @@ def test_opening_and_voxel_gap_match_numpy(monkeypatch):
         assert got[0] == got[1], trial
 
 
+def test_sample_thresholds_match_numpy(monkeypatch):
+    from palletpose.config import FaceConfig
+    from palletpose.core import detector as D
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(13)
+    cfg = FaceConfig()
+    for trial in range(200):
+        n = int(rng.integers(1, 400))
+        r = rng.uniform(0.3, 6.0, n).astype(np.float32)
+        if trial % 3 == 0:
+            r = np.round(r, 1).astype(np.float32)  # ties
+        missing = rng.random(n) < rng.choice([0.0, 0.3, 1.0])  # none, some, all
+        z = np.zeros(n, np.float32)
+        ev = Tm.Evidence(z, z, z, r, np.zeros((n, 3), np.float32), missing)
+        got = []
+        for numba in (True, False):
+            monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+            got.append(D._sample_thresholds(ev, cfg))
+        (ta, ma), (tb, mb) = got
+        # numpy computes the thresholds of float32 ranges in float32: last-bit differences
+        assert np.allclose(ta, tb, rtol=1e-6, atol=0) and np.isclose(ma, mb, rtol=1e-6), trial
+        assert ma == float(np.median(ta)), trial
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(400):

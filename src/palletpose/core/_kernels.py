@@ -886,12 +886,16 @@ if HAVE_NUMBA:
             if not missing[i]:
                 valid[nv] = t[i]
                 nv += 1
+        if N == 0:
+            return t, 0.02
+        fill = np.median(valid[:nv]) if nv > 0 else 0.0
         if nv < N:
-            fill = np.median(valid[:nv]) if nv > 0 else 0.0
             for i in range(N):
                 if missing[i]:
                     t[i] = fill
-        return t, np.median(t) if N > 0 else 0.02
+        # With the no-return samples at the others' median, the median of all is that median
+        # (its copies fill the middle of the order): no second selection.
+        return t, fill
 
     @njit
     def refit_columns(

@@ -9,6 +9,7 @@ the lower edge raised where the measured floor noise would leak floor points int
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,22 +36,36 @@ class LevelFrame:
     e_h: F64
     offset: float  # height = e_h · p + offset
 
+    # The axes as matrices, built once per frame (every candidate transforms a few points).
+    @cached_property
+    def _rows(self) -> F64:
+        return np.stack([self.e_a, self.e_b, self.e_h], axis=0)
+
+    @cached_property
+    def columns(self) -> F64:
+        """The axes as the columns of a 3×3 matrix: ``p @ columns`` (plus the offset on the
+        third) is ``p`` in level coordinates."""
+        return np.stack([self.e_a, self.e_b, self.e_h], axis=1)
+
+    @cached_property
+    def _cols(self) -> dict[np.dtype, NDArray]:
+        return {}
+
     def to_level(self, p: NDArray) -> NDArray:
-        M = np.stack([self.e_a, self.e_b, self.e_h], axis=1).astype(p.dtype)
+        M = self._cols.get(p.dtype)
+        if M is None:
+            M = self._cols[p.dtype] = self.columns.astype(p.dtype)
         out = p @ M
         out[:, 2] += p.dtype.type(self.offset)
         return out
 
     def from_level(self, q: NDArray) -> NDArray:
-        q = np.asarray(q, dtype=np.float64)
-        M = np.stack([self.e_a, self.e_b, self.e_h], axis=0)
-        q2 = q.copy()
+        q2 = np.array(q, dtype=np.float64)  # a copy
         q2[..., 2] -= self.offset
-        return q2 @ M
+        return q2 @ self._rows
 
     def dir_from_level(self, v: NDArray) -> NDArray:
-        M = np.stack([self.e_a, self.e_b, self.e_h], axis=0)
-        return np.asarray(v, dtype=np.float64) @ M
+        return np.asarray(v, dtype=np.float64) @ self._rows
 
 
 def level_frame(floor: FloorEstimate, forward: F64) -> LevelFrame:
@@ -88,7 +103,7 @@ def band_points(
     refs = np.asarray(band_cfg.reference_heights_m, dtype=np.float32)
     if frame.organized and _k.HAVE_NUMBA:
         assert frame.depth is not None and frame.rays is not None
-        M = np.stack([lf.e_a, lf.e_b, lf.e_h], axis=1)
+        M = lf.columns
         level, rng, rows, cols = _k.band_select(
             frame.depth,
             frame.rays,

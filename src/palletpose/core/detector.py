@@ -363,7 +363,11 @@ class PalletDetector:
                 )
             ]
         with timer.stage("evidence"):
-            stride = _evidence_stride(cache.frame, inlier_cent, vp_level, tc)
+            # The face's voxels lie within the inlier band of its plane: no nearer than this.
+            near_bound = abs(float(plane.normal @ vp_level[:2]) + plane.offset) - max(
+                cfg.face.inlier_m, cfg.face.inlier_max_m
+            )
+            stride = _evidence_stride(cache.frame, inlier_cent, vp_level, tc, near_bound)
             ev = gather_evidence(cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX, stride)
             # No-return pixels sit far along their rays: their range says nothing, and they
             # take the median threshold of the others.
@@ -721,18 +725,26 @@ def _median(x: NDArray, idx: NDArray[np.intp] | None = None) -> float:
 
 
 def _evidence_stride(
-    frame: PreparedFrame, inlier_cent: NDArray[np.float32], vp_level: F64, tc
+    frame: PreparedFrame,
+    inlier_cent: NDArray[np.float32],
+    vp_level: F64,
+    tc,
+    near_bound: float = 0.0,
 ) -> int:
     """Pixel stride of a face's evidence: the largest that keeps ``tc.pixels_per_cell``
     pixels per grid cell along each axis at the face's nearest voxel. Up close a cell spans
-    many pixels that add cost but no resolution (a face at 1 m: 4×4 D435 pixels per cell)."""
+    many pixels that add cost but no resolution (a face at 1 m: 4×4 D435 pixels per cell).
+    ``near_bound`` (m) is a range no voxel is nearer than: beyond it, no per-voxel work."""
     intr = frame.intrinsics
     if not frame.organized or intr is None or tc.pixels_per_cell <= 0 or not len(inlier_cent):
+        return 1
+    cell_px = tc.cell_m * min(intr.fx, intr.fy)  # a cell's pixels at 1 m
+    if near_bound > 0 and cell_px / near_bound < 2 * tc.pixels_per_cell:
         return 1
     # Range, not depth: a pixel's footprint is at most range / focal length.
     d = inlier_cent.astype(np.float64) - vp_level
     near = float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
-    px_per_cell = tc.cell_m * min(intr.fx, intr.fy) / max(near, 1e-3)
+    px_per_cell = cell_px / max(near, 1e-3)
     return int(min(8, max(1, np.floor(px_per_cell / tc.pixels_per_cell))))
 
 

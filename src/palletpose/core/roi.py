@@ -82,7 +82,7 @@ def gather_evidence(
             return Evidence(empty, empty, empty, empty, np.empty((0, 3), np.float32), None)
         r0, r1, c0, c1 = roi
         if _k.HAVE_NUMBA:
-            M = np.stack([lf.e_a, lf.e_b, lf.e_h], axis=1)
+            M = lf.columns
             s, h, d, g, lv, miss = _k.gather_crossings(
                 frame.depth,
                 frame.rays,
