@@ -954,25 +954,23 @@ def match_templates(
     examined = 0
     for _rank, ti, k, ag, cov in cands:
         tmpl = templates[ti]
-        s_center = grid.s0 + (k - pad) * grid.cell + tmpl.width / 2
-        span = (s_center - tmpl.width / 2, s_center + tmpl.width / 2)
-        owner = next(
-            (
-                a
-                for a, (t0, t1) in zip(accepted, taken, strict=True)
-                if min(span[1], t1) - max(span[0], t0) > 0.25 * min(tmpl.width, t1 - t0)
-            ),
-            None,
-        )
+        half = tmpl.width / 2
+        s_center = grid.s0 + (k - pad) * grid.cell + half
+        span = (s_center - half, s_center + half)
+        owner = None
+        for a, (t0, t1) in zip(accepted, taken, strict=True):
+            if min(span[1], t1) - max(span[0], t0) > 0.25 * min(tmpl.width, t1 - t0):
+                owner = a
+                break
         if owner is not None and (ag < config.min_score or len(owner.alternatives) >= 3):
             continue
         examined += 1
         if examined > 4 * max_matches + 8:
             break
         if ag < config.min_score:
-            m = TemplateMatch(tmpl, s_center, ag, cov, [], [], False)
-            m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
             if owner is None and not any(abs(r.s_center - s_center) < 0.3 for r in rejected):
+                m = TemplateMatch(tmpl, s_center, ag, cov, [], [], False)
+                m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
                 rejected.append(m)
             continue
         pockets, cols, reason, value, thr = check_parts(grid, tmpl, s_center, config, view)
