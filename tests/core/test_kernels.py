@@ -220,6 +220,26 @@ def test_sample_thresholds_match_numpy(monkeypatch):
         assert ma == float(np.median(ta)), trial
 
 
+def test_voxelize_matches_numpy(monkeypatch):
+    from palletpose.config import ClusterConfig
+    from palletpose.core import band as B
+
+    rng = np.random.default_rng(14)
+    for trial in range(30):
+        n = int(rng.integers(1, 4000))
+        level = rng.uniform([-3, 0.5, 0.0], [3, 6, 0.2], (n, 3)).astype(np.float32)
+        level[: n // 3] = np.round(level[: n // 3], 2)  # points on cell boundaries
+        ref = rng.choice(np.array([0.0, 0.15], np.float32), n)
+        band = B.BandPoints(level, np.ones(n, np.float32), None, None, ref)
+        got = []
+        for numba in (True, False):
+            monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+            v = B.voxelize(band, ClusterConfig())
+            got.append((v.centroid, v.count, v.point_voxel, v.reference))
+        for x, y in zip(*got, strict=True):
+            assert x.dtype == y.dtype and np.array_equal(x, y), trial
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(400):

@@ -6,8 +6,9 @@ compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for compari
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
 By stage: points ``sanitize_depth``; floor ``lattice_pixels``, ``pixel_points``,
-``floor_by_range``, ``msac_costs``, ``refine_floor``; band
-``band_select``; outliers ``knn_mean_distances``; face RANSAC ``face_line_ransac``
+``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``; voxels
+``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
+``face_line_ransac``
 (``msac_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
 (``em_face_line``), ``ray_crossings``, ``evidence_grid``, ``widest_opening``,
 ``widest_band_gap``; template ``grid_integrals``,
@@ -49,6 +50,8 @@ __all__ = [
     "sanitize_depth",
     "score_templates",
     "template_scores",
+    "voxel_keys",
+    "voxel_reduce",
     "widest_band_gap",
     "widest_opening",
 ]
@@ -1331,6 +1334,56 @@ if HAVE_NUMBA:
         """``np.median(x[idx])``."""
         return np.median(x[idx])
 
+    @njit
+    def voxel_keys(q, voxel):  # pragma: no cover - compiled
+        """Integer key of each point's ``voxel`` m cell (``band.voxelize``'s, float32 floor)."""
+        N = q.shape[0]
+        ijk = np.empty((N, 3), np.int64)
+        for i in range(N):
+            for d in range(3):
+                ijk[i, d] = np.int64(np.floor(q[i, d] / voxel))
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        for d in range(3):
+            lo[d] = ijk[0, d]
+            hi[d] = ijk[0, d]
+            for i in range(1, N):
+                lo[d] = min(lo[d], ijk[i, d])
+                hi[d] = max(hi[d], ijk[i, d])
+        d1 = hi[1] - lo[1] + 1
+        d2 = hi[2] - lo[2] + 1
+        key = np.empty(N, np.int64)
+        for i in range(N):
+            key[i] = ((ijk[i, 0] - lo[0]) * d1 + (ijk[i, 1] - lo[1])) * d2 + (ijk[i, 2] - lo[2])
+        return key
+
+    @njit
+    def voxel_reduce(q, key, perm, reference):  # pragma: no cover - compiled
+        """Voxels in key order (``perm`` sorts ``key``): point counts, centroids (float64
+        sums in point order, as ``np.bincount``), each point's voxel, and each voxel's
+        reference (its last point's)."""
+        N = q.shape[0]
+        inv = np.empty(N, np.intp)
+        V = 0
+        for j in range(N):
+            if j == 0 or key[perm[j]] != key[perm[j - 1]]:
+                V += 1
+            inv[perm[j]] = V - 1
+        count = np.zeros(V, np.int64)
+        sums = np.zeros((V, 3))
+        ref = np.zeros(V, np.float32)
+        for i in range(N):
+            v = inv[i]
+            count[v] += 1
+            for d in range(3):
+                sums[v, d] += np.float64(q[i, d])
+            ref[v] = reference[i]
+        cent = np.empty((V, 3), np.float32)
+        for v in range(V):
+            for d in range(3):
+                cent[v, d] = sums[v, d] / count[v]
+        return cent, count, inv, ref
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1342,4 +1395,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]
-    median = median_at = None  # type: ignore[assignment]
+    median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]

@@ -193,6 +193,13 @@ def voxelize(band: BandPoints, config: ClusterConfig) -> VoxelSet:
             np.empty(0, np.intp),
             np.empty(0, np.float32),
         )
+    if _k.HAVE_NUMBA and q.dtype == np.float32 and band.reference.dtype == np.float32:
+        q = np.ascontiguousarray(q)
+        key = _k.voxel_keys(q, np.float32(config.voxel_m))
+        # numpy's sort: several times numba's here; any order of equal keys gives the same
+        # voxels.
+        cent, count, inv, ref = _k.voxel_reduce(q, key, np.argsort(key), band.reference)
+        return VoxelSet(cent, count, inv, ref)
     ijk = np.floor(q / np.float32(config.voxel_m)).astype(np.int64)
     ijk -= ijk.min(axis=0)
     dims = ijk.max(axis=0) + 1
