@@ -38,12 +38,12 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
         return [], []
     ab = vox.centroid[:, :2]
     cell = np.floor(ab / np.float32(config.tolerance_m)).astype(np.int64)
-    cell -= cell.min(axis=0)
-    shape = tuple(cell.max(axis=0) + 1)
-    grid = np.zeros(shape, dtype=bool)
-    grid[cell[:, 0], cell[:, 1]] = True
+    # Per column: a reduction along axis 0 of an N×2 array is several times slower.
+    ci, cj = cell[:, 0] - cell[:, 0].min(), cell[:, 1] - cell[:, 1].min()
+    grid = np.zeros((int(ci.max()) + 1, int(cj.max()) + 1), dtype=bool)
+    grid[ci, cj] = True
     labels, n = ndimage.label(grid, structure=_EIGHT)
-    lab = labels[cell[:, 0], cell[:, 1]] - 1
+    lab = labels[ci, cj] - 1
     order = np.argsort(lab, kind="stable")
     bounds = np.searchsorted(lab[order], np.arange(n + 1))
     clusters: list[Cluster] = []
@@ -52,17 +52,27 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     for k in np.flatnonzero(np.diff(bounds) >= config.min_voxels).tolist():
         members = order[bounds[k] : bounds[k + 1]]
         c = vox.centroid[members]
-        center = tuple(float(x) for x in c.mean(axis=0))
+
+        def center(c: NDArray[np.float32] = c) -> tuple[float, ...]:
+            return tuple(float(x) for x in c.mean(axis=0))  # for a rejection only
+
         if len(members) > config.max_voxels:
             rejected.append(
-                Rejection("cluster", "too many voxels", len(members), config.max_voxels, k, center)
+                Rejection(
+                    "cluster", "too many voxels", len(members), config.max_voxels, k, center()
+                )
             )
             continue
-        extent = float(np.max(np.ptp(c[:, :2], axis=0)))
+        extent = float(max(np.ptp(c[:, 0]), np.ptp(c[:, 1])))
         if extent < config.min_extent_m:
             rejected.append(
                 Rejection(
-                    "cluster", "narrower than a pallet face", extent, config.min_extent_m, k, center
+                    "cluster",
+                    "narrower than a pallet face",
+                    extent,
+                    config.min_extent_m,
+                    k,
+                    center(),
                 )
             )
             continue
