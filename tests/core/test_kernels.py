@@ -240,6 +240,55 @@ def test_voxelize_matches_numpy(monkeypatch):
             assert x.dtype == y.dtype and np.array_equal(x, y), trial
 
 
+def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatch):
+    from palletpose.config import PointsConfig
+    from palletpose.core.band import level_frame
+    from palletpose.core.floor import floor_from_mount
+    from palletpose.core.points import prepare_frame
+    from palletpose.core.roi import FrameCache, gather_evidence
+    from palletpose.core.template import FaceFrame
+
+    df = frame.to_depth_frame(mount=True)
+    prep = prepare_frame(df, PointsConfig())
+    lf = level_frame(floor_from_mount(prep.T_base_input), prep.forward)
+    cache = FrameCache(prep, lf)
+    vp = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
+    rng = np.random.default_rng(15)
+    full = K.quad_row_bounds
+    sizes: list[int] = []
+    for trial in range(40):
+        # vertical planes 1-4 m ahead at yaws up to 60 deg, spans from narrow to wider than view
+        yaw = np.radians(rng.uniform(-60, 60))
+        normal = np.array([-np.cos(yaw), -np.sin(yaw)])
+        origin = vp[:2] + rng.uniform(1.0, 4.0) * -normal + rng.uniform(-1, 1) * normal[::-1]
+        face = FaceFrame(normal, float(-normal @ origin), origin, 0.0)
+        s_lo, s_hi = sorted(rng.uniform(-1.5, 1.5, 2))
+        stride = int(rng.integers(1, 4))
+        got = []
+        for bounded in (True, False):
+            if not bounded:  # every column of every row of the bounding rectangle
+                monkeypatch.setattr(
+                    K,
+                    "quad_row_bounds",
+                    lambda u, v, r0, r1, pad: (
+                        np.zeros(r1 - r0, np.int64),
+                        np.full(r1 - r0, 10**6),
+                    ),
+                )
+            got.append(gather_evidence(cache, face, vp, s_lo, s_hi, 0.2, stride))
+            monkeypatch.setattr(K, "quad_row_bounds", full)
+        a, b = got
+        assert len(a.s) == len(b.s), trial
+        sizes.append(len(a.s))
+        for x, y in zip(
+            (a.s, a.h, a.dist, a.rng, a.level, a.missing),
+            (b.s, b.h, b.dist, b.rng, b.level, b.missing),
+            strict=True,
+        ):
+            assert np.array_equal(x, y), trial
+    assert sum(n > 500 for n in sizes) >= 20  # most planes are in view
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(400):

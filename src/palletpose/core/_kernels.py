@@ -8,12 +8,12 @@ debugging). Kernels are compiled on first use and cached on disk by numba (``cac
 By stage: points ``sanitize_depth``; floor ``lattice_pixels``, ``pixel_points``,
 ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
-``face_line_ransac``
-(``msac_costs``); evidence ``gather_crossings``, ``face_thresholds``, ``polish_face``
-(``em_face_line``), ``ray_crossings``, ``evidence_grid``, ``widest_opening``,
-``widest_band_gap``; template ``grid_integrals``,
+``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``, ``gather_crossings``,
+``face_thresholds``, ``polish_face`` (``em_face_line``), ``ray_crossings``,
+``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template ``grid_integrals``,
 ``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
-(``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``.
+(``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``; and
+``median``, ``median_at``.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ __all__ = [
     "part_integrals",
     "pixel_points",
     "polish_face",
+    "quad_row_bounds",
     "rank_peaks",
     "ray_crossings",
     "refine_floor",
@@ -212,6 +213,8 @@ if HAVE_NUMBA:
         c0,
         c1,
         stride,
+        row_lo,
+        row_hi,
         M,
         offset,
         far,
@@ -227,7 +230,8 @@ if HAVE_NUMBA:
     ):  # pragma: no cover - compiled
         """ROI pixels (every ``stride``-th row and column) whose rays cross the face plane
         within [s_lo, s_hi] × [-0.02, h_max]: crossing (s, h), signed distance, range, level
-        coordinates, and no-return flag."""
+        coordinates, and no-return flag. Row r is scanned over columns
+        [row_lo[r - r0], row_hi[r - r0]) only (bounds that hold every such pixel)."""
         cap = ((r1 - r0 + stride - 1) // stride) * ((c1 - c0 + stride - 1) // stride)
         s_out = np.empty(cap, np.float32)
         h_out = np.empty(cap, np.float32)
@@ -238,7 +242,9 @@ if HAVE_NUMBA:
         f_o = vp[0] * fn[0] + vp[1] * fn[1] + foff
         n = 0
         for r in range(r0, r1, stride):
-            for c in range(c0, c1, stride):
+            # the first column of the stride lattice at or after the row's bound
+            lo = c0 + ((max(row_lo[r - r0], c0) - c0 + stride - 1) // stride) * stride
+            for c in range(lo, min(row_hi[r - r0], c1), stride):
                 z = depth[r, c]
                 missing = z <= 0
                 if missing:
@@ -1384,6 +1390,37 @@ if HAVE_NUMBA:
                 cent[v, d] = sums[v, d] / count[v]
         return cent, count, inv, ref
 
+    @njit
+    def quad_row_bounds(u, v, r0, r1, pad):  # pragma: no cover - compiled
+        """Column bounds [lo, hi) per row r0..r1-1 of the convex quadrilateral u, v (vertices
+        in order), widened by ``pad`` pixels across and along the rows; lo > hi: none."""
+        nr = r1 - r0
+        lo = np.empty(nr, np.int64)
+        hi = np.empty(nr, np.int64)
+        K = len(u)
+        for k in range(nr):
+            y0 = r0 + k - pad
+            y1 = r0 + k + pad
+            xmin = np.inf
+            xmax = -np.inf
+            for a in range(K):
+                b = (a + 1) % K
+                if y0 <= v[a] <= y1:
+                    xmin = min(xmin, u[a])
+                    xmax = max(xmax, u[a])
+                for y in (y0, y1):
+                    if (v[a] - y) * (v[b] - y) < 0:  # the edge crosses the band's border
+                        x = u[a] + (u[b] - u[a]) * (y - v[a]) / (v[b] - v[a])
+                        xmin = min(xmin, x)
+                        xmax = max(xmax, x)
+            if xmin > xmax:
+                lo[k] = 1
+                hi[k] = 0
+            else:
+                lo[k] = np.int64(np.floor(xmin)) - pad
+                hi[k] = np.int64(np.ceil(xmax)) + 1 + pad
+        return lo, hi
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1396,3 +1433,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
+    quad_row_bounds = None  # type: ignore[assignment]

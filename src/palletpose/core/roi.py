@@ -36,8 +36,15 @@ class FrameCache:
 
 
 def _project_roi(
-    frame: PreparedFrame, lf: LevelFrame, corners_level: NDArray[np.float64], pad: int
+    frame: PreparedFrame,
+    lf: LevelFrame,
+    corners_level: NDArray[np.float64],
+    pad: int,
+    uv_out: list | None = None,
 ) -> tuple[int, int, int, int] | None:
+    """The image rectangle that holds the projection of ``corners_level`` (padded). With
+    ``uv_out``, the corners' pixel coordinates are appended to it when they are exact (all
+    in front of an undistorted camera)."""
     intr = frame.intrinsics
     assert intr is not None
     pc = lf.from_level(corners_level)
@@ -48,6 +55,8 @@ def _project_roi(
         return 0, intr.height, 0, intr.width
     u = intr.fx * pc[:, 0] / z + intr.cx
     v = intr.fy * pc[:, 1] / z + intr.cy
+    if uv_out is not None and not intr.is_distorted:
+        uv_out.append((u, v))
     if intr.is_distorted:
         pad += int(0.05 * max(intr.width, intr.height))
     c0 = max(0, int(np.floor(u.min())) - pad)
@@ -76,12 +85,23 @@ def gather_evidence(
         corners = np.array(
             [face.point(s, h) for s in (s_lo, s_hi) for h in (-0.02, h_max)], dtype=np.float64
         )
-        roi = _project_roi(frame, lf, corners, pad=2)
+        uv: list = []
+        roi = _project_roi(frame, lf, corners, pad=2, uv_out=uv)
         if roi is None:
             empty = np.empty(0, np.float32)
             return Evidence(empty, empty, empty, empty, np.empty((0, 3), np.float32), None)
         r0, r1, c0, c1 = roi
         if _k.HAVE_NUMBA:
+            if uv:
+                # A pixel's ray crosses the face rectangle where its centre lies in the
+                # rectangle's projection (a convex quadrilateral): scan each row over that
+                # only (padded; ~2/3 of the bounding rectangle's pixels on a d435 frame).
+                u, v = uv[0]
+                order = [0, 1, 3, 2]  # corners (s_lo, lo), (s_lo, hi), (s_hi, lo), (s_hi, hi)
+                row_lo, row_hi = _k.quad_row_bounds(u[order], v[order], r0, r1, 2)
+            else:
+                row_lo = np.full(r1 - r0, c0, np.int64)
+                row_hi = np.full(r1 - r0, c1, np.int64)
             M = lf.columns
             s, h, d, g, lv, miss = _k.gather_crossings(
                 frame.depth,
@@ -91,6 +111,8 @@ def gather_evidence(
                 c0,
                 c1,
                 stride,
+                row_lo,
+                row_hi,
                 M,
                 float(lf.offset),
                 _FAR_M,
