@@ -289,6 +289,32 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
     assert sum(n > 500 for n in sizes) >= 20  # most planes are in view
 
 
+@pytest.mark.parametrize("refs", [(0.0,), (0.0, 0.15)])
+def test_band_choice_matches_numpy(monkeypatch, refs):
+    from palletpose.config import BandConfig
+    from palletpose.core import band as B
+    from palletpose.core.floor import FloorNoise
+
+    rng = np.random.default_rng(16)
+    n = 20000
+    level = rng.uniform([0, -2, -0.05], [6, 2, 0.4], (n, 3)).astype(np.float32)
+    level[:500, 2] = np.float32(0.2)  # on the band's top edge
+    r = rng.uniform(0.3, 6.0, n).astype(np.float32)
+    rows, cols = rng.integers(0, 480, n), rng.integers(0, 848, n)
+    cfg = BandConfig(reference_heights_m=list(refs))
+    refs_a = np.asarray(refs, dtype=np.float32)
+    noise = FloorNoise(0.0015, 0.0012)  # raises the lower edge with range
+    got = []
+    for numba in (True, False):
+        monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+        got.append(B._per_reference(level, r, rows, cols, level[:, 2], refs_a, noise, cfg))
+    a, b = got
+    assert 1000 < len(a.level) < n
+    for f in ("level", "rng", "rows", "cols", "reference"):
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(400):

@@ -6,7 +6,8 @@ compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for compari
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
 By stage: points ``sanitize_depth``; floor ``lattice_pixels``, ``pixel_points``,
-``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``; voxels
+``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
+``band_keep``, ``band_compact``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
 ``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``, ``gather_crossings``,
 ``face_thresholds``, ``polish_face`` (``em_face_line``), ``ray_crossings``,
@@ -24,6 +25,8 @@ import numpy as np
 
 __all__ = [
     "HAVE_NUMBA",
+    "band_compact",
+    "band_keep",
     "band_select",
     "check_parts",
     "clean_states",
@@ -1421,6 +1424,48 @@ if HAVE_NUMBA:
                 hi[k] = np.int64(np.ceil(xmax)) + 1 + pad
         return lo, hi
 
+    @njit
+    def band_keep(hh, rng, refs, c0, c2, k_sigma, min_m, max_m):  # pragma: no cover - compiled
+        """``band._per_reference``'s choice in float32, as numpy computes it there: each
+        point's first reference whose band [max(min_m, k·(c0 + c2·r²)), max_m] holds it
+        (NaN: none)."""
+        N = len(hh)
+        ref_of = np.empty(N, np.float32)
+        for i in range(N):
+            r = rng[i]
+            lo = max(min_m, k_sigma * (c0 + c2 * (r * r)))
+            ref_of[i] = np.nan
+            for j in range(len(refs)):
+                rel = hh[i] - refs[j]
+                if rel >= lo and rel <= max_m:
+                    ref_of[i] = refs[j]
+                    break
+        return ref_of
+
+    @njit
+    def band_compact(level, rng, rows, cols, ref_of):  # pragma: no cover - compiled
+        """The points of ``band_keep``'s bands (non-NaN ``ref_of``), in order."""
+        n = 0
+        for i in range(len(ref_of)):
+            n += not np.isnan(ref_of[i])
+        lv = np.empty((n, 3), level.dtype)
+        rg = np.empty(n, rng.dtype)
+        rr = np.empty(n, rows.dtype)
+        cc = np.empty(n, cols.dtype)
+        rf = np.empty(n, ref_of.dtype)
+        j = 0
+        for i in range(len(ref_of)):
+            if not np.isnan(ref_of[i]):
+                lv[j, 0] = level[i, 0]
+                lv[j, 1] = level[i, 1]
+                lv[j, 2] = level[i, 2]
+                rg[j] = rng[i]
+                rr[j] = rows[i]
+                cc[j] = cols[i]
+                rf[j] = ref_of[i]
+                j += 1
+        return lv, rg, rr, cc, rf
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1433,4 +1478,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
-    quad_row_bounds = None  # type: ignore[assignment]
+    quad_row_bounds = band_keep = band_compact = None  # type: ignore[assignment]

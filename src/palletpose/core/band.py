@@ -155,6 +155,35 @@ def band_points(
 
 def _per_reference(level, rng, rows, cols, hh, refs, noise, band_cfg) -> BandPoints:
     # Per-reference band with the noise-raised lower edge.
+    f32 = np.float32
+    if (
+        _k.HAVE_NUMBA
+        and hh.dtype == f32
+        and rng.dtype == f32
+        and isinstance(noise.c0, float)
+        and isinstance(noise.c2, float)
+    ):
+        # The same float32 arithmetic numpy does below (Python floats meet float32 arrays).
+        ref_of = _k.band_keep(
+            hh,
+            rng,
+            refs,
+            f32(noise.c0),
+            f32(noise.c2),
+            f32(band_cfg.noise_margin_sigma),
+            f32(band_cfg.min_m),
+            f32(band_cfg.max_m),
+        )
+        if rows is not None and cols is not None and level.flags.c_contiguous:
+            return BandPoints(*_k.band_compact(level, rng, rows, cols, ref_of))
+        keep = ~np.isnan(ref_of)
+        return BandPoints(
+            level=level[keep],
+            rng=rng[keep],
+            rows=None if rows is None else rows[keep],
+            cols=None if cols is None else cols[keep],
+            reference=ref_of[keep],
+        )
     lo_edge = np.maximum(
         band_cfg.min_m, band_cfg.noise_margin_sigma * noise.sigma(rng).astype(np.float32)
     ).astype(np.float32)
