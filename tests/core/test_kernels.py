@@ -315,6 +315,23 @@ def test_band_choice_matches_numpy(monkeypatch, refs):
         assert x.dtype == y.dtype and np.array_equal(x, y), f
 
 
+def test_lattice_median_matches_numpy():
+    rng = np.random.default_rng(17)
+    for trial in range(100):
+        d = rng.uniform(-1, 5, (int(rng.integers(1, 60)), int(rng.integers(1, 90))))
+        d = d.astype(np.float32)
+        d[rng.random(d.shape) < 0.1] = np.nan
+        d[rng.random(d.shape) < 0.05] = np.inf
+        for view in (d, d[:, ::2]):  # also a non-contiguous one
+            sub = view[::7, ::7]
+            sub = sub[np.isfinite(sub) & (sub > 0)]
+            got = float(K.lattice_median(view, 7))
+            if len(sub):
+                assert got == float(np.median(sub)), trial
+            else:
+                assert np.isnan(got), trial
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(400):

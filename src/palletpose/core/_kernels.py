@@ -5,7 +5,7 @@ modules compute the same values and remain the fallback (``tests/core/test_kerne
 compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
-By stage: points ``sanitize_depth``; floor ``lattice_pixels``, ``pixel_points``,
+By stage: points ``sanitize_depth``, ``lattice_median``; floor ``lattice_pixels``, ``pixel_points``,
 ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
 ``band_keep``, ``band_compact``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
@@ -39,6 +39,7 @@ __all__ = [
     "grid_integrals",
     "knn_mean_distances",
     "lateral_sse",
+    "lattice_median",
     "lattice_pixels",
     "median",
     "median_at",
@@ -1466,6 +1467,21 @@ if HAVE_NUMBA:
                 j += 1
         return lv, rg, rr, cc, rf
 
+    @njit
+    def lattice_median(d, step):  # pragma: no cover - compiled
+        """``np.median`` of the finite positive values of ``d[::step, ::step]`` (NaN if
+        none)."""
+        H, W = d.shape
+        v = np.empty(((H + step - 1) // step) * ((W + step - 1) // step), d.dtype)
+        n = 0
+        for r in range(0, H, step):
+            for c in range(0, W, step):
+                x = d[r, c]
+                if x > 0 and x < np.inf:
+                    v[n] = x
+                    n += 1
+        return np.median(v[:n]) if n > 0 else np.nan
+
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
@@ -1478,4 +1494,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
-    quad_row_bounds = band_keep = band_compact = None  # type: ignore[assignment]
+    quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]

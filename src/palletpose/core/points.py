@@ -111,15 +111,18 @@ def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig)
         )
     d = arr.astype(np.float32, copy=False)
     finite_pos = None if _k.HAVE_NUMBA else np.isfinite(d) & (d > 0)
-    sub = d[::7, ::7]  # a sparse lattice is enough to tell millimetres from metres
-    sub = sub[np.isfinite(sub) & (sub > 0)]
-    if len(sub):
-        med = float(np.median(sub))
-        if med > config.mm_guard_m:
-            raise ValueError(
-                f"depth: median {med:.1f} looks like millimetres, but depth must be in metres "
-                "(multiply by 0.001)"
-            )
+    # A sparse lattice is enough to tell millimetres from metres.
+    if _k.HAVE_NUMBA:
+        med = float(_k.lattice_median(d, 7))  # NaN without valid depth
+    else:
+        sub = d[::7, ::7]
+        sub = sub[np.isfinite(sub) & (sub > 0)]
+        med = float(np.median(sub)) if len(sub) else float("nan")
+    if med > config.mm_guard_m:
+        raise ValueError(
+            f"depth: median {med:.1f} looks like millimetres, but depth must be in metres "
+            "(multiply by 0.001)"
+        )
     # Invalid pixels (NaN, inf, <= 0) become 0 = no measurement.
     if _k.HAVE_NUMBA:
         out, n_valid = _k.sanitize_depth(np.ascontiguousarray(d))
