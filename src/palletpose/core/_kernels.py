@@ -6,7 +6,7 @@ compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for compari
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
 By stage: points ``sanitize_depth``, ``lattice_median``; floor ``lattice_pixels``, ``pixel_points``,
-``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
+``floor_ranges``, ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
 ``band_keep``, ``band_compact``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
 ``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``, ``gather_crossings``,
@@ -35,6 +35,7 @@ __all__ = [
     "face_line_ransac",
     "face_thresholds",
     "floor_by_range",
+    "floor_ranges",
     "gather_crossings",
     "grid_integrals",
     "knn_mean_distances",
@@ -1308,10 +1309,8 @@ if HAVE_NUMBA:
         return out
 
     @njit
-    def floor_by_range(pts, vp, inlier_m, quad):  # pragma: no cover - compiled
-        """``floor._range_and_threshold`` and ``floor._by_range`` in one pass: the stable
-        range order; points, ranges and inlier distances in that order; ranges and inlier
-        distances in the input's order."""
+    def floor_ranges(pts, vp, inlier_m, quad):  # pragma: no cover - compiled
+        """``floor._range_and_threshold``: each point's range and inlier distance."""
         N = pts.shape[0]
         rng = np.empty(N)
         thr = np.empty(N)
@@ -1321,7 +1320,12 @@ if HAVE_NUMBA:
             d2 = pts[i, 2] - vp[2]
             rng[i] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             thr[i] = inlier_m + quad * (rng[i] * rng[i])
-        order = np.argsort(rng, kind="mergesort")
+        return rng, thr
+
+    @njit
+    def floor_by_range(pts, rng, thr, order):  # pragma: no cover - compiled
+        """``floor._by_range``: points, ranges and inlier distances in ``order``."""
+        N = pts.shape[0]
         p = np.empty((N, 3))
         r = np.empty(N)
         t = np.empty(N)
@@ -1332,7 +1336,7 @@ if HAVE_NUMBA:
             p[k, 2] = pts[i, 2]
             r[k] = rng[i]
             t[k] = thr[i]
-        return order, p, r, t, rng, thr
+        return p, r, t
 
     @njit
     def median(x):  # pragma: no cover - compiled
@@ -1492,6 +1496,6 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = None  # type: ignore[assignment]
-    lattice_pixels = pixel_points = floor_by_range = None  # type: ignore[assignment]
+    lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]

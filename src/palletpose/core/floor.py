@@ -88,13 +88,15 @@ def _ranged(
 ) -> tuple[tuple[NDArray, NDArray], tuple[NDArray, NDArray, NDArray, NDArray]]:
     """:func:`_range_and_threshold` and :func:`_by_range` of ``pts``."""
     if _k.HAVE_NUMBA and len(pts):
-        order, p, r, t, rng_pts, thresh = _k.floor_by_range(
-            np.ascontiguousarray(pts, dtype=np.float64),
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        rng_pts, thresh = _k.floor_ranges(
+            pts,
             np.asarray(viewpoint, dtype=np.float64),
             float(config.inlier_m),
             float(config.inlier_quadratic),
         )
-        return (rng_pts, thresh), (order, p, r, t)
+        order = np.argsort(rng_pts, kind="stable")  # numpy's sort: several times numba's
+        return (rng_pts, thresh), (order, *_k.floor_by_range(pts, rng_pts, thresh, order))
     rng_pts, thresh = _range_and_threshold(pts, viewpoint, config)
     return (rng_pts, thresh), _by_range(pts, rng_pts, thresh)
 
