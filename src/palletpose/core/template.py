@@ -471,6 +471,11 @@ def prepare_kernels(
 ) -> int:
     """Build the kernels of ``templates`` for every view level now (tens of milliseconds),
     so that no frame pays for a level it is the first to need; returns how many exist."""
+    if len(_PREPARED) > 1024:  # bounded, however many catalogues a process builds
+        _PREPARED.clear()
+        _PART_ARRAYS.clear()
+    for t in templates:
+        _PREPARED[id(t)] = t
     for q in view_levels():
         key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
         if key not in _LIST_KERNELS:
@@ -668,16 +673,22 @@ def _part_failure(
 def _part_arrays(tmpl: FaceTemplate) -> tuple[F64, F64]:
     hit = _PART_ARRAYS.get(id(tmpl))
     if hit is None or hit[0] is not tmpl:
-        if len(_PART_ARRAYS) > 1024:
-            _PART_ARRAYS.clear()
         pockets = np.array([(p.s0, p.s1, p.h0, p.h1) for p in tmpl.pockets], np.float64)
         columns = np.array(tmpl.columns, np.float64)
-        hit = _PART_ARRAYS[id(tmpl)] = (tmpl, pockets.reshape(-1, 4), columns.reshape(-1, 2))
+        hit = (tmpl, pockets.reshape(-1, 4), columns.reshape(-1, 2))
+        # Only prepared (catalogue) templates are kept: a generic reading is built anew for
+        # every face, and keeping those would grow the table over a stream.
+        if _PREPARED.get(id(tmpl)) is tmpl:
+            if len(_PART_ARRAYS) > 1024:
+                _PART_ARRAYS.clear()
+            _PART_ARRAYS[id(tmpl)] = hit
     return hit[1], hit[2]
 
 
-# Pocket and column tables per template, keyed by id with the template kept alive.
+# Pocket and column tables per prepared template, keyed by id with the template kept alive.
 _PART_ARRAYS: dict[int, tuple[FaceTemplate, F64, F64]] = {}
+# The templates given to prepare_kernels (the detectors' catalogues), by id.
+_PREPARED: dict[int, FaceTemplate] = {}
 
 
 def _check_parts_compiled(
