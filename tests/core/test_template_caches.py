@@ -35,6 +35,7 @@ def test_one_off_templates_are_not_kept():
     results = []
     for k in range(300):
         t = _generic(0.6 + 0.001 * k)
+        Tm._part_arrays(t)  # what the compiled part checks look up
         results.append(Tm.check_parts(grid, t, 0.0, TemplateConfig(), None))
         # the same answer as a fresh template of the same geometry (nothing stale is reused)
         assert (
@@ -51,4 +52,6 @@ def test_prepared_templates_are_kept():
     Tm.prepare_kernels([face], 0.01, 20, 0.025)
     grid = Tm.EvidenceGrid(np.ones((20, 120)), np.zeros((20, 120)), -0.6, 0.01)
     Tm.check_parts(grid, face, 0.0, TemplateConfig(), None)
+    pockets, columns = Tm._part_arrays(face)
     assert Tm._PART_ARRAYS[id(face)][0] is face
+    assert pockets.shape == (len(face.pockets), 4) and columns.shape == (len(face.columns), 2)
