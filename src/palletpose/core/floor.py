@@ -294,7 +294,10 @@ def _refine_floor(
 
 def _lsq_plane(pts: NDArray, up_prior: F64, w: NDArray | None = None) -> tuple[F64, float]:
     w = np.ones(len(pts)) if w is None else w
-    c = (pts * w[:, None]).sum(axis=0) / w.sum()
+    # No weight (a tracked floor with nothing near it): a NaN plane, which has no inliers,
+    # as the compiled refinement gives; without numpy's warning about it.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = (pts * w[:, None]).sum(axis=0) / w.sum()
     d = pts - c
     _, evecs = np.linalg.eigh((d * w[:, None]).T @ d)
     n = evecs[:, 0]
