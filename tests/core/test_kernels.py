@@ -290,7 +290,8 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
 
 
 @pytest.mark.parametrize("refs", [(0.0,), (0.0, 0.15)])
-def test_band_choice_matches_numpy(monkeypatch, refs):
+@pytest.mark.parametrize("scalar", [float, np.float64])  # FloorNoise keeps plain floats
+def test_band_choice_matches_numpy(monkeypatch, refs, scalar):
     from palletpose.config import BandConfig
     from palletpose.core import band as B
     from palletpose.core.floor import FloorNoise
@@ -303,7 +304,7 @@ def test_band_choice_matches_numpy(monkeypatch, refs):
     rows, cols = rng.integers(0, 480, n), rng.integers(0, 848, n)
     cfg = BandConfig(reference_heights_m=list(refs))
     refs_a = np.asarray(refs, dtype=np.float32)
-    noise = FloorNoise(0.0015, 0.0012)  # raises the lower edge with range
+    noise = FloorNoise(scalar(0.0015), scalar(0.0012))  # raises the lower edge with range
     got = []
     for numba in (True, False):
         monkeypatch.setattr(K, "HAVE_NUMBA", numba)

@@ -156,14 +156,9 @@ def band_points(
 def _per_reference(level, rng, rows, cols, hh, refs, noise, band_cfg) -> BandPoints:
     # Per-reference band with the noise-raised lower edge.
     f32 = np.float32
-    if (
-        _k.HAVE_NUMBA
-        and hh.dtype == f32
-        and rng.dtype == f32
-        and isinstance(noise.c0, float)
-        and isinstance(noise.c2, float)
-    ):
-        # The same float32 arithmetic numpy does below (Python floats meet float32 arrays).
+    if _k.HAVE_NUMBA and hh.dtype == f32 and rng.dtype == f32:
+        # The same float32 arithmetic numpy does below (FloorNoise's Python floats meet
+        # float32 arrays).
         ref_of = _k.band_keep(
             hh,
             rng,

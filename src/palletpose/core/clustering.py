@@ -32,6 +32,11 @@ class Cluster:
         return vox.centroid[self.voxels].mean(axis=0)
 
 
+def _centre(c: NDArray[np.float32]) -> tuple[float, ...]:
+    """A rejected cluster's centre (computed only for a rejection)."""
+    return tuple(float(x) for x in c.mean(axis=0))
+
+
 def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster], list[Rejection]]:
     """Label connected voxel groups; drop those too small, too large or too narrow."""
     if len(vox.count) == 0:
@@ -52,14 +57,10 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     for k in np.flatnonzero(np.diff(bounds) >= config.min_voxels).tolist():
         members = order[bounds[k] : bounds[k + 1]]
         c = vox.centroid[members]
-
-        def center(c: NDArray[np.float32] = c) -> tuple[float, ...]:
-            return tuple(float(x) for x in c.mean(axis=0))  # for a rejection only
-
         if len(members) > config.max_voxels:
             rejected.append(
                 Rejection(
-                    "cluster", "too many voxels", len(members), config.max_voxels, k, center()
+                    "cluster", "too many voxels", len(members), config.max_voxels, k, _centre(c)
                 )
             )
             continue
@@ -72,7 +73,7 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
                     extent,
                     config.min_extent_m,
                     k,
-                    center(),
+                    _centre(c),
                 )
             )
             continue

@@ -46,6 +46,12 @@ class FloorNoise:
     c0: float
     c2: float
 
+    def __post_init__(self) -> None:
+        # Plain Python floats: with float32 arrays they compute in float32 (numpy scalars
+        # would not), which the band's compiled pass relies on.
+        self.c0 = float(self.c0)
+        self.c2 = float(self.c2)
+
     def sigma(self, z: NDArray[np.floating] | float) -> NDArray[np.floating] | float:
         return self.c0 + self.c2 * np.asarray(z) ** 2
 

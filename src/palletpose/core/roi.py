@@ -36,27 +36,21 @@ class FrameCache:
 
 
 def _project_roi(
-    frame: PreparedFrame,
-    lf: LevelFrame,
-    corners_level: NDArray[np.float64],
-    pad: int,
-    uv_out: list | None = None,
-) -> tuple[int, int, int, int] | None:
-    """The image rectangle that holds the projection of ``corners_level`` (padded). With
-    ``uv_out``, the corners' pixel coordinates are appended to it when they are exact (all
-    in front of an undistorted camera)."""
+    frame: PreparedFrame, lf: LevelFrame, corners_level: NDArray[np.float64], pad: int
+) -> tuple[tuple[int, int, int, int] | None, tuple[NDArray, NDArray] | None]:
+    """The image rectangle (r0, r1, c0, c1) that holds the projection of ``corners_level``
+    (padded; None: out of view), and the corners' pixel coordinates (u, v) where they are
+    exact: all in front of an undistorted camera."""
     intr = frame.intrinsics
     assert intr is not None
     pc = lf.from_level(corners_level)
     z = pc[:, 2]
     if np.all(z <= 0.05):
-        return None
+        return None, None
     if np.any(z <= 0.05):
-        return 0, intr.height, 0, intr.width
+        return (0, intr.height, 0, intr.width), None
     u = intr.fx * pc[:, 0] / z + intr.cx
     v = intr.fy * pc[:, 1] / z + intr.cy
-    if uv_out is not None and not intr.is_distorted:
-        uv_out.append((u, v))
     if intr.is_distorted:
         pad += int(0.05 * max(intr.width, intr.height))
     c0 = max(0, int(np.floor(u.min())) - pad)
@@ -64,8 +58,8 @@ def _project_roi(
     r0 = max(0, int(np.floor(v.min())) - pad)
     r1 = min(intr.height, int(np.ceil(v.max())) + 1 + pad)
     if c1 <= c0 or r1 <= r0:
-        return None
-    return r0, r1, c0, c1
+        return None, None
+    return (r0, r1, c0, c1), (None if intr.is_distorted else (u, v))
 
 
 def gather_evidence(
@@ -85,18 +79,17 @@ def gather_evidence(
         corners = np.array(
             [face.point(s, h) for s in (s_lo, s_hi) for h in (-0.02, h_max)], dtype=np.float64
         )
-        uv: list = []
-        roi = _project_roi(frame, lf, corners, pad=2, uv_out=uv)
+        roi, uv = _project_roi(frame, lf, corners, pad=2)
         if roi is None:
             empty = np.empty(0, np.float32)
             return Evidence(empty, empty, empty, empty, np.empty((0, 3), np.float32), None)
         r0, r1, c0, c1 = roi
         if _k.HAVE_NUMBA:
-            if uv:
+            if uv is not None:
                 # A pixel's ray crosses the face rectangle where its centre lies in the
                 # rectangle's projection (a convex quadrilateral): scan each row over that
                 # only (padded; ~2/3 of the bounding rectangle's pixels on a d435 frame).
-                u, v = uv[0]
+                u, v = uv
                 order = [0, 1, 3, 2]  # corners (s_lo, lo), (s_lo, hi), (s_hi, lo), (s_hi, hi)
                 row_lo, row_hi = _k.quad_row_bounds(u[order], v[order], r0, r1, 2)
             else:
