@@ -128,28 +128,32 @@ if HAVE_NUMBA:
         (the floor), lines for N×2 points (the face RANSAC)."""
         K = normals.shape[0]
         N, D = pts.shape
+        # Hypotheses innermost: each keeps its own running sum, added in point order as
+        # before, and the loop over them vectorizes (a sum over points cannot, exactly).
+        n0 = np.ascontiguousarray(normals[:, 0])
+        n1 = np.ascontiguousarray(normals[:, 1])
+        n2 = np.ascontiguousarray(normals[:, 2]) if D == 3 else np.zeros(K)
+        o = np.ascontiguousarray(offsets)
         cost = np.zeros(K)
         count = np.zeros(K, np.int64)
-        for k in range(K):
-            o = offsets[k]
-            acc = 0.0
-            cnt = 0
-            n0, n1 = normals[k, 0], normals[k, 1]
-            n2 = normals[k, 2] if D == 3 else 0.0
-            for i in range(N):
-                # Written out per dimension (a loop over D halves the speed).
-                if D == 3:
-                    d = abs(pts[i, 0] * n0 + pts[i, 1] * n1 + pts[i, 2] * n2 + o)
-                else:
-                    d = abs(pts[i, 0] * n0 + pts[i, 1] * n1 + o)
-                t = thresh[i]
-                if d <= t:
-                    acc += d * d
-                    cnt += 1
-                else:
-                    acc += t * t
-            cost[k] = acc
-            count[k] = cnt
+        for i in range(N):
+            x = pts[i, 0]
+            y = pts[i, 1]
+            t = thresh[i]
+            tt = t * t
+            if D == 3:
+                z = pts[i, 2]
+                for k in range(K):
+                    d = abs(x * n0[k] + y * n1[k] + z * n2[k] + o[k])
+                    inlier = d <= t
+                    cost[k] += d * d if inlier else tt
+                    count[k] += inlier
+            else:
+                for k in range(K):
+                    d = abs(x * n0[k] + y * n1[k] + o[k])
+                    inlier = d <= t
+                    cost[k] += d * d if inlier else tt
+                    count[k] += inlier
         return cost, count
 
     @njit
@@ -645,6 +649,17 @@ if HAVE_NUMBA:
         return st
 
     @njit
+    def _add_box_sums(out, integ, r0, r1, c0, c1, v, nk):  # pragma: no cover - compiled
+        """``out[k] += v * (sum of integ's box [r0, r1) x [c0 + k, c1 + k))`` for k < nk; rows
+        as slices, so that the loop over shifts vectorizes."""
+        a = integ[r1, c1 : c1 + nk]
+        b = integ[r0, c1 : c1 + nk]
+        c = integ[r1, c0 : c0 + nk]
+        d = integ[r0, c0 : c0 + nk]
+        for k in range(nk):
+            out[k] += v * (a[k] - b[k] - c[k] + d[k])
+
+    @njit
     def template_scores(Ia, Ik, boxes, vals, nk, total):  # pragma: no cover - compiled
         """Agreement and coverage of a template at every shift k < nk, from rectangle sums
         on the integral images of known*occ (``Ia``) and known (``Ik``). Each box row is
@@ -654,12 +669,13 @@ if HAVE_NUMBA:
         den = np.zeros(nk)
         for i in range(boxes.shape[0]):
             r0, r1, c0, c1, term = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3], boxes[i, 4]
-            v = vals[i]
-            integ = Ia if term == 0 else Ik
-            out = den if term == 2 else num
-            for k in range(nk):
-                s = integ[r1, c1 + k] - integ[r0, c1 + k] - integ[r1, c0 + k] + integ[r0, c0 + k]
-                out[k] += v * s
+            # One branch per box, not per shift: the shift loop then has fixed operands.
+            if term == 0:
+                _add_box_sums(num, Ia, r0, r1, c0, c1, vals[i], nk)
+            elif term == 1:
+                _add_box_sums(num, Ik, r0, r1, c0, c1, vals[i], nk)
+            else:
+                _add_box_sums(den, Ik, r0, r1, c0, c1, vals[i], nk)
         ag = np.zeros(nk)
         cov = np.zeros(nk)
         for k in range(nk):
@@ -690,8 +706,8 @@ if HAVE_NUMBA:
             nk = nks[u]
             if nk <= 0:
                 continue
-            b = np.ascontiguousarray(boxes[starts[u] : starts[u + 1]])
-            v = np.ascontiguousarray(vals[starts[u] : starts[u + 1]])
+            b = boxes[starts[u] : starts[u + 1]]
+            v = vals[starts[u] : starts[u + 1]]
             ag, cov = template_scores(Ia, Ik, b, v, nk, totals[u])
             rank, peaks = rank_peaks(ag, cov, min_cov, radius, count)
             AG[u, :nk] = ag
