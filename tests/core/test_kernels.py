@@ -335,15 +335,35 @@ def test_lattice_median_matches_numpy():
 
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
-    for trial in range(400):
-        n = int(rng.integers(1, 300))
+    for trial in range(600):
+        # Small and large (the selection's partitions), odd and even counts.
+        n = int(rng.integers(1, 300)) if trial % 4 else int(rng.integers(300, 6000))
         dtype = np.float32 if trial % 2 else np.float64
         x = rng.normal(0, 10.0 ** rng.uniform(-3, 1), n).astype(dtype)
         if trial % 3 == 0:
             x = np.round(x, 2).astype(dtype)  # ties, and even counts with equal middles
+        if trial % 5 == 1:
+            x = np.sort(x)[:: 1 if trial % 2 else -1].copy()  # sorted either way
+        if trial % 7 == 2:
+            x[: n // 2] = x[0]  # a long run of one value (quantized depth)
         idx = rng.integers(0, n, int(rng.integers(1, 40)))
         assert float(K.median(x)) == float(np.median(x)), trial
         assert float(K.median_at(x, idx)) == float(np.median(x[idx])), trial
+    assert np.isnan(K.median(np.array([1.0, np.nan, 2.0])))
+    assert float(K.median(np.array([-np.inf, 1.0, -np.inf]))) == -np.inf
+
+
+def test_selection_gives_the_order_statistic_and_partitions():
+    rng = np.random.default_rng(12)
+    for trial in range(200):
+        n = int(rng.integers(1, 3000))
+        x = np.round(rng.normal(0, 1, n), int(rng.integers(0, 4)))
+        k = int(rng.integers(0, n))
+        a = x.copy()
+        settled, v = K._select_scratch(a, k)
+        assert settled and v == np.sort(x)[k], trial
+        assert np.array_equal(np.sort(a), np.sort(x)), trial  # a permutation
+        assert (a[:k] <= v).all() and (a[k:] >= v).all(), trial
 
 
 def test_classified_grid_matches_numpy(monkeypatch):

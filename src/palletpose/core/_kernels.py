@@ -75,6 +75,78 @@ if HAVE_NUMBA:
     njit = numba.njit(cache=True, nogil=True, fastmath=False)
 
     @njit
+    def _select_scratch(a, k):  # pragma: no cover - compiled
+        """The k-th smallest of ``a`` (no NaN), reordering ``a`` so that a[:k] holds the k
+        smallest. Quickselect with branch-free partitions (into < pivot, then == pivot):
+        twice numba's own selection, whose branches mispredict on noisy data. Returns
+        (settled, value); not settled (a pathological order) the caller falls back."""
+        lo = 0
+        hi = len(a)
+        rounds = 0
+        while hi - lo > 24:
+            rounds += 1
+            if rounds > 128:
+                return False, a[k]
+            x0 = a[lo]
+            x1 = a[(lo + hi) >> 1]
+            x2 = a[hi - 1]
+            if x1 < x0:
+                x0, x1 = x1, x0
+            if x2 < x1:
+                x1 = x2
+                if x1 < x0:
+                    x1 = x0
+            p = x1  # median of three
+            j = lo
+            for i in range(lo, hi):
+                v = a[i]
+                a[i] = a[j]
+                a[j] = v
+                j += v < p
+            if k < j:
+                hi = j
+                continue
+            j2 = j
+            for i in range(j, hi):
+                v = a[i]
+                a[i] = a[j2]
+                a[j2] = v
+                j2 += v <= p
+            if k < j2:
+                return True, p
+            lo = j2
+        for i in range(lo + 1, hi):
+            v = a[i]
+            j = i - 1
+            while j >= lo and a[j] > v:
+                a[j + 1] = a[j]
+                j -= 1
+            a[j + 1] = v
+        return True, a[k]
+
+    @njit
+    def _median_scratch(a):  # pragma: no cover - compiled
+        """``np.median(a)`` (the same value, numba's expression for the mean of the middle
+        two), reordering ``a``."""
+        n = len(a)
+        for i in range(n):
+            if a[i] != a[i]:
+                return np.median(a)  # NaN: as numba's own median has it
+        if n == 0:
+            return np.median(a)
+        k = n >> 1
+        settled, b = _select_scratch(a, k)
+        if not settled:
+            return np.median(a)  # the plain selection (same value)
+        if n & 1:
+            return b
+        m = a[0]
+        for i in range(1, k):
+            if a[i] > m:
+                m = a[i]
+        return (m + b) / 2
+
+    @njit
     def sanitize_depth(d: np.ndarray) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
         """Copy of ``d`` with NaN, inf and non-positive pixels set to 0; and the valid count."""
         H, W = d.shape
@@ -330,14 +402,14 @@ if HAVE_NUMBA:
                 z[j] = rng[i]
                 j += 1
         if m < 50:
-            return 1.4826 * np.median(np.abs(r)) if m > 0 else 0.0, 0.0
+            return 1.4826 * _median_scratch(np.abs(r)) if m > 0 else 0.0, 0.0
         per = m // 6
         x = np.empty(6)
         ss = np.empty(6)
         for b in range(6):
             rb = r[b * per : (b + 1) * per]
-            med = np.median(rb)
-            ss[b] = 1.4826 * np.median(np.abs(rb - med))
+            med = _median_scratch(rb.copy())
+            ss[b] = 1.4826 * _median_scratch(np.abs(rb - med))
             zb = z[b * per : (b + 1) * per].mean()
             x[b] = zb * zb
         xm = x.mean()
@@ -918,7 +990,7 @@ if HAVE_NUMBA:
                 nv += 1
         if N == 0:
             return t, 0.02
-        fill = np.median(valid[:nv]) if nv > 0 else 0.0
+        fill = _median_scratch(valid[:nv]) if nv > 0 else 0.0
         if nv < N:
             for i in range(N):
                 if missing[i]:
@@ -926,6 +998,14 @@ if HAVE_NUMBA:
         # With the no-return samples at the others' median, the median of all is that median
         # (its copies fill the middle of the order): no second selection.
         return t, fill
+
+    @njit
+    def _in_columns(sr, cols):  # pragma: no cover - compiled
+        """Whether float32 ``sr`` lies in one of the intervals ``cols`` (bounds as float32)."""
+        for q in range(cols.shape[0]):
+            if sr >= np.float32(cols[q, 0]) and sr <= np.float32(cols[q, 1]):
+                return True
+        return False
 
     @njit
     def refit_columns(
@@ -964,21 +1044,36 @@ if HAVE_NUMBA:
         count = 0
         sel = np.zeros(N, np.bool_)
         for it in range(iters):
-            if it:
-                s, h, d = ray_crossings(level, vp, n, off, org, np.array([n[1], -n[0]]), ref)
             count = 0
-            for i in range(N):
-                ok = abs(d[i]) <= t32 and h[i] >= lo and h[i] <= top
-                if ok:
-                    sr = s[i] - sc
-                    inside = False
-                    for q in range(cols.shape[0]):
-                        if sr >= np.float32(cols[q, 0]) and sr <= np.float32(cols[q, 1]):
-                            inside = True
-                            break
-                    ok = inside
-                sel[i] = ok
-                count += ok
+            if it:
+                # ``ray_crossings`` against the current plane, its float32 arithmetic step by
+                # step, but the crossing only where the distance is within the solid band.
+                f_o = np.float32(vp[0] * n[0] + vp[1] * n[1] + off)
+                n0, n1, off32 = np.float32(n[0]), np.float32(n[1]), np.float32(off)
+                o0, o1, o2 = np.float32(vp[0]), np.float32(vp[1]), np.float32(vp[2])
+                g0, g1 = np.float32(org[0]), np.float32(org[1])
+                l0, l1, rf = np.float32(n[1]), np.float32(-n[0]), np.float32(ref)
+                for i in range(N):
+                    f_q = level[i, 0] * n0 + level[i, 1] * n1 + off32
+                    ok = False
+                    if abs(f_q) <= t32:
+                        den = f_o - f_q
+                        if den > 1e-6:  # else the crossing is NaN: never selected
+                            lam = f_o / den
+                            hi = o2 + lam * (level[i, 2] - o2) - rf
+                            if hi >= lo and hi <= top:
+                                ca = o0 + lam * (level[i, 0] - o0) - g0
+                                cb = o1 + lam * (level[i, 1] - o1) - g1
+                                ok = _in_columns(ca * l0 + cb * l1 - sc, cols)
+                    sel[i] = ok
+                    count += ok
+            else:
+                for i in range(N):
+                    ok = abs(d[i]) <= t32 and h[i] >= lo and h[i] <= top
+                    if ok:
+                        ok = _in_columns(s[i] - sc, cols)
+                    sel[i] = ok
+                    count += ok
             if count < 10:
                 return False, n, off, org, sigma, count
             ab = np.empty((count, 2))
@@ -990,8 +1085,8 @@ if HAVE_NUMBA:
                     ab[j, 1] = level[i, 1]
                     res[j] = ab[j, 0] * n[0] + ab[j, 1] * n[1] + off
                     j += 1
-            med = np.median(res)
-            sigma = max(1.4826 * np.median(np.abs(res - med)), min_sigma)
+            med = _median_scratch(res.copy())
+            sigma = max(1.4826 * _median_scratch(np.abs(res - med)), min_sigma)
             w = np.empty(count)
             wsum = 0.0
             for j in range(count):
@@ -1140,7 +1235,7 @@ if HAVE_NUMBA:
                 front[nf] = d0
                 nf += 1
         if nf >= 20:
-            sigma_floor = max(sigma_floor, 0.5 * np.median(front[:nf]) / 0.6745)
+            sigma_floor = max(sigma_floor, 0.5 * _median_scratch(front[:nf]) / 0.6745)
         n2, off2, sig2 = em_face_line(ab_all, n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6)
         return 2, n2, off2, org, sig2
 
@@ -1357,12 +1452,12 @@ if HAVE_NUMBA:
     @njit
     def median(x):  # pragma: no cover - compiled
         """``np.median`` of a 1-D array without numpy's per-call overhead (same value)."""
-        return np.median(x)
+        return _median_scratch(x.copy())
 
     @njit
     def median_at(x, idx):  # pragma: no cover - compiled
         """``np.median(x[idx])``."""
-        return np.median(x[idx])
+        return _median_scratch(x[idx])
 
     @njit
     def voxel_keys(q, voxel):  # pragma: no cover - compiled
@@ -1500,7 +1595,7 @@ if HAVE_NUMBA:
                 if x > 0 and x < np.inf:
                     v[n] = x
                     n += 1
-        return np.median(v[:n]) if n > 0 else np.nan
+        return _median_scratch(v[:n]) if n > 0 else np.nan
 
 else:  # keep the names importable; callers check HAVE_NUMBA first
     sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
