@@ -20,6 +20,7 @@ __all__ = [
     "rot_y",
     "rot_z",
     "signed_angle_about",
+    "stable_argsort",
     "transform_points",
     "unit",
     "yaw_deg_of",
@@ -109,6 +110,27 @@ def cross3(a: Any, b: Any) -> F64:
     a0, a1, a2 = (float(x) for x in np.asarray(a, dtype=np.float64).reshape(3))
     b0, b1, b2 = (float(x) for x in np.asarray(b, dtype=np.float64).reshape(3))
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def stable_argsort(x: Any) -> NDArray[np.intp]:
+    """``np.argsort(x, kind="stable")`` of a 1-D array: numpy's default sort (vectorized,
+    several times the stable one), then equal keys back in index order."""
+    x = np.asarray(x)
+    if x.ndim != 1:
+        raise ValueError(f"x: expected a 1-D array, got shape {x.shape}")
+    order = np.argsort(x)
+    if len(x) < 2:
+        return order
+    xs = x[order]
+    tie = xs[1:] == xs[:-1]
+    if xs.dtype.kind == "f":
+        tie |= np.isnan(xs[1:]) & np.isnan(xs[:-1])  # NaNs sort last, as equals
+    if tie.any():
+        # Maximal runs of equal keys: positions [start, end] in sorted order.
+        edges = np.diff(np.concatenate(([False], tie, [False])).astype(np.int8))
+        for start, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            order[start : end + 1] = np.sort(order[start : end + 1])
+    return order
 
 
 def signed_angle_about(a: Any, b: Any, axis: Any) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from palletpose.geometry import cross3, signed_angle_about
+from palletpose.geometry import cross3, signed_angle_about, stable_argsort
 
 
 def test_cross3_is_numpys_cross_bit_for_bit():
@@ -28,3 +28,24 @@ def test_signed_angle_about_a_known_turn(deg):
     a = np.array([1.0, 0.0, 0.3])  # off the plane: projected first
     b = np.array([np.cos(t), np.sin(t), -2.0])
     assert np.isclose(np.degrees(signed_angle_about(a, b, [0, 0, 1])), deg, atol=1e-9)
+
+
+def test_stable_argsort_is_numpys_stable_order():
+    rng = np.random.default_rng(13)
+    for trial in range(600):
+        n = int(rng.integers(0, 500))
+        x = rng.normal(size=n)
+        if trial % 3 == 0:
+            x = np.round(x, 1)  # many ties
+        if trial % 5 == 0 and n:
+            x[rng.random(n) < 0.2] = np.nan  # NaNs sort last, in index order
+        if trial % 7 == 0:
+            x = rng.integers(0, 5, n)
+        if trial % 11 == 0:
+            x = x.astype(np.float32)
+        assert np.array_equal(stable_argsort(x), np.argsort(x, kind="stable")), trial
+
+
+def test_stable_argsort_rejects_other_shapes():
+    with pytest.raises(ValueError, match="x: expected a 1-D array"):
+        stable_argsort(np.zeros((2, 2)))

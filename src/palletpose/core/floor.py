@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from palletpose.config import FloorConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.points import PreparedFrame
-from palletpose.geometry import signed_angle_about
+from palletpose.geometry import signed_angle_about, stable_argsort
 from palletpose.types import FloorEstimate
 
 __all__ = [
@@ -101,7 +101,7 @@ def _ranged(
             float(config.inlier_m),
             float(config.inlier_quadratic),
         )
-        order = np.argsort(rng_pts, kind="stable")  # numpy's sort: several times numba's
+        order = stable_argsort(rng_pts)  # numpy's sort: several times numba's
         return (rng_pts, thresh), (order, *_k.floor_by_range(pts, rng_pts, thresh, order))
     rng_pts, thresh = _range_and_threshold(pts, viewpoint, config)
     return (rng_pts, thresh), _by_range(pts, rng_pts, thresh)
@@ -112,7 +112,7 @@ def _by_range(
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Order (stable), points, ranges and thresholds sorted by range, as the refinement
     wants them: its noise model's range bins are then contiguous runs."""
-    order_r = np.argsort(rng_pts, kind="stable")
+    order_r = stable_argsort(rng_pts)
     return (
         order_r,
         np.ascontiguousarray(pts[order_r], dtype=np.float64),
@@ -316,7 +316,7 @@ def floor_noise(pts: NDArray, normal: F64, offset: float, viewpoint: F64) -> Flo
     """Fit sigma(z) = c0 + c2 z² to the floor inliers' height residuals (robust, binned)."""
     res = pts @ normal + offset
     z = np.linalg.norm(pts - viewpoint, axis=1)
-    order = np.argsort(z, kind="stable")
+    order = stable_argsort(z)
     return _noise_of(res[order], z[order])
 
 
