@@ -105,10 +105,24 @@ def unit(v: Any) -> F64:
 
 
 def cross3(a: Any, b: Any) -> F64:
-    """Cross product of two 3-vectors: ``np.cross``'s value at a fraction of its cost (which
-    is mostly broadcasting set-up for such small inputs)."""
-    a0, a1, a2 = (float(x) for x in np.asarray(a, dtype=np.float64).reshape(3))
-    b0, b1, b2 = (float(x) for x in np.asarray(b, dtype=np.float64).reshape(3))
+    """Cross product of two 3-vectors, or row by row of two N×3 arrays: ``np.cross``'s value
+    at a fraction of its cost (which is mostly broadcasting set-up for such small inputs)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.ndim == 2 and a.shape == b.shape and a.shape[1] == 3:
+        a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+        b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+        out = np.empty_like(a)
+        out[:, 0] = a1 * b2 - a2 * b1
+        out[:, 1] = a2 * b0 - a0 * b2
+        out[:, 2] = a0 * b1 - a1 * b0
+        return out
+    if a.size != 3 or b.size != 3:
+        raise ValueError(
+            f"cross3: expected two 3-vectors or two N×3 arrays, got {a.shape}, {b.shape}"
+        )
+    a0, a1, a2 = (float(x) for x in a.reshape(3))
+    b0, b1, b2 = (float(x) for x in b.reshape(3))
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 

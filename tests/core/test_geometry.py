@@ -15,11 +15,16 @@ def test_cross3_is_numpys_cross_bit_for_bit():
         b = rng.normal(size=3) * 10.0 ** rng.uniform(-4, 3)
         assert np.array_equal(cross3(a, b), np.cross(a, b))
     assert np.array_equal(cross3([1, 0, 0], [0, 1, 0]), [0.0, 0.0, 1.0])
+    rows_a = rng.normal(size=(64, 3)) * 10.0 ** rng.uniform(-4, 3, (64, 1))
+    rows_b = rng.normal(size=(64, 3))
+    assert np.array_equal(cross3(rows_a, rows_b), np.cross(rows_a, rows_b))
 
 
 def test_cross3_rejects_other_shapes():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="cross3: expected two 3-vectors"):
         cross3([1.0, 0.0], [0.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match="cross3: expected two 3-vectors"):
+        cross3(np.zeros((4, 3)), np.zeros((5, 3)))
 
 
 @pytest.mark.parametrize("deg", [-170.0, -45.0, 0.0, 30.0, 120.0])

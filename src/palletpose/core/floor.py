@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from palletpose.config import FloorConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.points import PreparedFrame
-from palletpose.geometry import signed_angle_about, stable_argsort
+from palletpose.geometry import cross3, signed_angle_about, stable_argsort
 from palletpose.types import FloorEstimate
 
 __all__ = [
@@ -188,7 +188,7 @@ def _fit_floor(
     K = config.iterations
     idx = rng.integers(0, n_pts, size=(K, 3))
     a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
-    n = np.cross(b - a, c - a)
+    n = cross3(b - a, c - a)  # np.cross's value, without its set-up cost
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
     n[ok] /= norm[ok, None]
