@@ -798,8 +798,11 @@ if HAVE_NUMBA:
             ws += w[i]
             ca += w[i] * ab[i, 0]
             cb += w[i] * ab[i, 1]
-        ca /= ws
-        cb /= ws
+        return _line_fit_about(ab, w, toward, ca / ws, cb / ws)
+
+    @njit
+    def _line_fit_about(ab, w, toward, ca, cb):  # pragma: no cover - compiled
+        """:func:`_line_fit` given the weighted centroid (ca, cb)."""
         sxx = 0.0
         syy = 0.0
         sxy = 0.0
@@ -839,26 +842,34 @@ if HAVE_NUMBA:
                 break
             rs = 0.0
             rdd = 0.0
+            # The refit's weighted centroid summed here too, in the same order (samples
+            # outside the window add their zero weight, as the refit's own loop did).
+            ca = 0.0
+            cb = 0.0
             for i in range(N):
-                r[i] = 0.0
+                ri = 0.0
                 di = d[i]
                 if abs(di) <= W:
                     u = di / sigma
                     if di >= 0 and u * u <= 1200.0:
                         # In front of the plane the background has no mass: g / (g + 1e-300)
                         # is exactly 1 while g > ~1e-280 (here g > 1e-262).
-                        r[i] = 1.0
+                        ri = 1.0
                     else:
                         g = pi * np.exp(-0.5 * u * u) * norm / sigma
                         bg = (1.0 - pi) / W if di < 0 else 0.0
-                        r[i] = g / (g + bg + 1e-300)
-                    rs += r[i]
-                    rdd += r[i] * di * di
+                        ri = g / (g + bg + 1e-300)
+                    rs += ri
+                    rdd += ri * di * di
+                r[i] = ri
+                ca += ri * ab[i, 0]
+                cb += ri * ab[i, 1]
             if rs < 10:
                 break
             pi = min(max(rs / nwin, 0.05), 0.95)
             new_sigma = max(np.sqrt(rdd / rs), sigma_floor)
-            n2, off2 = _line_fit(ab, r, toward)  # samples outside the window weigh 0
+            # samples outside the window weigh 0; the weights sum to rs
+            n2, off2 = _line_fit_about(ab, r, toward, ca / rs, cb / rs)
             if n2[0] * face_n[0] + n2[1] * face_n[1] < cos_max:
                 break  # a different surface took over
             moved = abs(off2 - off) + abs(n2[0] * n[1] - n2[1] * n[0])
@@ -1128,9 +1139,14 @@ if HAVE_NUMBA:
         2: with the origin moved onto the final plane."""
         W = 3.0 * t_med
         N = len(s)
-        # The samples that can matter (a margin covers the plane's small moves).
+        nb = len(edges) - 1
+        # One pass: the samples that can matter (a margin covers the plane's small moves),
+        # which of them the first fit takes, and the histogram of those one's distances.
         idx = np.empty(N, np.int64)
+        sel = np.empty(N, np.bool_)
+        hist = np.zeros(nb, np.int64)
         M = 0
+        nsel = 0
         for i in range(N):
             if (
                 abs(dist[i]) <= W + 0.05
@@ -1140,38 +1156,29 @@ if HAVE_NUMBA:
                 and s[i] <= s1 + 0.05
             ):
                 idx[M] = i
+                on = (
+                    abs(dist[i]) <= W
+                    and h[i] >= h_lo
+                    and h[i] <= h_max
+                    and s[i] >= s0
+                    and s[i] <= s1
+                    and abs(dist[i]) <= t_model[i]
+                )
+                sel[M] = on
+                if on:
+                    nsel += 1
+                    x = dist[i]
+                    if x >= edges[0] and x <= edges[nb]:
+                        bi = np.searchsorted(edges, x, side="right") - 1
+                        if bi >= nb:
+                            bi = nb - 1
+                        hist[bi] += 1
                 M += 1
-        idx = idx[:M]
         n = np.array([fn[0], fn[1]])
         off = foff
         org = np.array([origin[0], origin[1]])
-        sel = np.zeros(M, np.bool_)
-        nsel = 0
-        for m in range(M):
-            i = idx[m]
-            if (
-                abs(dist[i]) <= W
-                and h[i] >= h_lo
-                and h[i] <= h_max
-                and s[i] >= s0
-                and s[i] <= s1
-                and abs(dist[i]) <= t_model[i]
-            ):
-                sel[m] = True
-                nsel += 1
         if nsel < 20:
             return 0, n, off, org, max(t_med / 2.0, sigma_floor)
-        nb = len(edges) - 1
-        hist = np.zeros(nb, np.int64)
-        for m in range(M):
-            if sel[m]:
-                x = dist[idx[m]]
-                if x < edges[0] or x > edges[nb]:
-                    continue
-                b = np.searchsorted(edges, x, side="right") - 1
-                if b >= nb:
-                    b = nb - 1
-                hist[b] += 1
         best = 0
         bv = -1
         for b in range(nb):
@@ -1192,12 +1199,6 @@ if HAVE_NUMBA:
                 w[j] = (1.0 - u * u) ** 2 if abs(u) < 1 else 0.0
                 j += 1
         n1, off1 = _line_fit(ab, w, vp[:2])
-        sub_level = np.empty((M, 3), np.float32)
-        for m in range(M):
-            for c in range(3):
-                sub_level[m, c] = level[idx[m], c]
-        ss = np.empty(M, np.float32)
-        hh = np.empty(M, np.float32)
         status = 0
         if n1[0] * fn[0] + n1[1] * fn[1] >= cos_max:
             status = 1
@@ -1205,35 +1206,48 @@ if HAVE_NUMBA:
             off = off1
             k = n[0] * org[0] + n[1] * org[1] + off
             org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
-            lat = np.array([n[1], -n[0]])
-            ss, hh, _ = ray_crossings(sub_level, vp, n, off, org, lat, ref)
-        else:
-            for m in range(M):
-                ss[m] = s[idx[m]]
-                hh[m] = h[idx[m]]
         sigma = max(t_med / 3.0, sigma_floor)
+        # The samples on the face (against the refitted plane: ``ray_crossings``' float32
+        # arithmetic, step by step), and the spread in front of the plane, in one pass.
+        f_o = np.float32(vp[0] * n[0] + vp[1] * n[1] + off)
+        n0, n1_, off32 = np.float32(n[0]), np.float32(n[1]), np.float32(off)
+        o0, o1, o2 = np.float32(vp[0]), np.float32(vp[1]), np.float32(vp[2])
+        g0, g1 = np.float32(org[0]), np.float32(org[1])
+        l0, l1, rf = np.float32(n[1]), np.float32(-n[0]), np.float32(ref)
+        ab_all = np.empty((M, 2))
+        front = np.empty(M)
         non = 0
+        nf = 0
         for m in range(M):
-            if hh[m] >= h_lo and hh[m] <= h_max and ss[m] >= s0 and ss[m] <= s1:
-                if not missing[idx[m]]:
-                    non += 1
+            i = idx[m]
+            if missing[i]:
+                continue
+            if status == 1:
+                la = level[i, 0]
+                lb = level[i, 1]
+                f_q = la * n0 + lb * n1_ + off32
+                den = f_o - f_q
+                if not den > 1e-6:
+                    continue  # the crossing is NaN
+                lam = f_o / den
+                hm = o2 + lam * (level[i, 2] - o2) - rf
+                ca = o0 + lam * (la - o0) - g0
+                cb = o1 + lam * (lb - o1) - g1
+                sm = ca * l0 + cb * l1
+            else:
+                hm = h[i]
+                sm = s[i]
+            if hm >= h_lo and hm <= h_max and sm >= s0 and sm <= s1:
+                ab_all[non, 0] = level[i, 0]
+                ab_all[non, 1] = level[i, 1]
+                d0 = ab_all[non, 0] * n[0] + ab_all[non, 1] * n[1] + off
+                if d0 > 0 and d0 <= W:
+                    front[nf] = d0
+                    nf += 1
+                non += 1
         if non < 20:
             return status, n, off, org, sigma
-        ab_all = np.empty((non, 2))
-        j = 0
-        for m in range(M):
-            if hh[m] >= h_lo and hh[m] <= h_max and ss[m] >= s0 and ss[m] <= s1:
-                if not missing[idx[m]]:
-                    ab_all[j, 0] = sub_level[m, 0]
-                    ab_all[j, 1] = sub_level[m, 1]
-                    j += 1
-        nf = 0
-        front = np.empty(non)
-        for j in range(non):
-            d0 = ab_all[j, 0] * n[0] + ab_all[j, 1] * n[1] + off
-            if d0 > 0 and d0 <= W:
-                front[nf] = d0
-                nf += 1
+        ab_all = ab_all[:non]
         if nf >= 20:
             sigma_floor = max(sigma_floor, 0.5 * _median_scratch(front[:nf]) / 0.6745)
         n2, off2, sig2 = em_face_line(ab_all, n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6)
