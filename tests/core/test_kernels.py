@@ -499,7 +499,8 @@ def test_knn_mean_distances_equal_the_kd_tree():
     )
     blob = rng.normal(0, 0.05, (300, 3))
     dup = np.repeat(rng.uniform(0, 1, (40, 3)), 3, axis=0)
-    for pts in (face, blob, dup, np.vstack([face, blob + np.array([0.5, 2.2, 0.1])])):
+    lattice = np.unique(np.round(face / 0.02) * 0.02, axis=0)  # voxel centres: equal distances
+    for pts in (face, blob, dup, lattice, np.vstack([face, blob + np.array([0.5, 2.2, 0.1])])):
         for k in (3, 8, 13):
             got = K.knn_mean_distances(np.ascontiguousarray(pts, dtype=np.float64), k)
             want = cKDTree(pts).query(pts, k=k + 1)[0][:, 1:].mean(axis=1)
