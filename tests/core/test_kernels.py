@@ -333,6 +333,30 @@ def test_lattice_median_matches_numpy():
                 assert np.isnan(got), trial
 
 
+def test_lattice_above_agrees_with_the_median():
+    """The count-only guard test says what comparing the lattice median would, or that
+    the two middle values straddle the guard (then the median decides)."""
+    rng = np.random.default_rng(18)
+    decided = 0
+    for trial in range(300):
+        d = rng.uniform(-1, 5, (int(rng.integers(1, 60)), int(rng.integers(1, 90))))
+        d = d.astype(np.float32)
+        d[rng.random(d.shape) < 0.1] = np.nan
+        if trial % 4 == 0:
+            d = np.round(d)  # middles on the guard
+        guard = float(rng.choice([0.5, 1.0, 2.0, 3.0, 30.0]))
+        got = int(K.lattice_above(d, 7, guard))
+        med = float(K.lattice_median(d, 7))
+        if got == -1:
+            sub = np.sort(d[::7, ::7][np.isfinite(d[::7, ::7]) & (d[::7, ::7] > 0)])
+            k = len(sub) // 2
+            assert len(sub) % 2 == 0 and sub[k - 1] <= guard < sub[k], trial
+        else:
+            decided += 1
+            assert got == int(med > guard), trial
+    assert decided > 200
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(600):

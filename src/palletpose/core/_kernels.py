@@ -5,7 +5,7 @@ modules compute the same values and remain the fallback (``tests/core/test_kerne
 compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
-By stage: points ``sanitize_depth``, ``lattice_median``; floor ``lattice_pixels``, ``pixel_points``,
+By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor ``lattice_pixels``, ``pixel_points``,
 ``floor_ranges``, ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
 ``band_keep``, ``band_compact``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
@@ -40,6 +40,7 @@ __all__ = [
     "grid_integrals",
     "knn_mean_distances",
     "lateral_sse",
+    "lattice_above",
     "lattice_median",
     "lattice_pixels",
     "median",
@@ -1608,6 +1609,33 @@ if HAVE_NUMBA:
         return lv, rg, rr, cc, rf
 
     @njit
+    def lattice_above(d, step, guard):  # pragma: no cover - compiled
+        """Whether the median of :func:`lattice_median` exceeds ``guard``, from counts alone:
+        0 no, 1 yes, -1 undecided (the two middle values straddle it). One pass, no
+        selection: a frame in metres is told from one in millimetres by counting."""
+        H, W = d.shape
+        n = 0
+        above = 0
+        for r in range(0, H, step):
+            for c in range(0, W, step):
+                x = d[r, c]
+                if x > 0 and x < np.inf:
+                    n += 1
+                    above += x > guard
+        if n == 0:
+            return 0  # NaN median: not above
+        below = n - above  # values <= guard
+        k = n >> 1
+        if n & 1:
+            return 1 if below <= k else 0  # the k-th smallest is above iff at most k are not
+        # the mean of the (k-1)-th and k-th smallest: both above, both not, or straddling
+        if below <= k - 1:
+            return 1
+        if below >= k + 1:
+            return 0
+        return -1
+
+    @njit
     def lattice_median(d, step):  # pragma: no cover - compiled
         """``np.median`` of the finite positive values of ``d[::step, ::step]`` (NaN if
         none)."""
@@ -1635,3 +1663,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
+    lattice_above = None  # type: ignore[assignment]

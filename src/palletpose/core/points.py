@@ -113,7 +113,10 @@ def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig)
     finite_pos = None if _k.HAVE_NUMBA else np.isfinite(d) & (d > 0)
     # A sparse lattice is enough to tell millimetres from metres.
     if _k.HAVE_NUMBA:
-        med = float(_k.lattice_median(d, 7))  # NaN without valid depth
+        # Counting tells whether the median is over the guard; it is selected only to be
+        # reported, or when the two middle values straddle the guard.
+        above = _k.lattice_above(d, 7, float(config.mm_guard_m))
+        med = float(_k.lattice_median(d, 7)) if above != 0 else float("nan")
     else:
         sub = d[::7, ::7]
         sub = sub[np.isfinite(sub) & (sub > 0)]
