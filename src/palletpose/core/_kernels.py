@@ -5,8 +5,8 @@ modules compute the same values and remain the fallback (``tests/core/test_kerne
 compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
-By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor ``lattice_pixels``, ``pixel_points``,
-``floor_ranges``, ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
+By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor
+``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
 ``band_keep``, ``band_compact``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
 ``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``, ``gather_crossings``,
