@@ -6,15 +6,16 @@ compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for compari
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
 By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor
-``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``, ``refine_floor``; band ``band_select``,
-``band_keep``, ``band_compact``; voxels
+``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``,
+``refine_floor``; band ``band_select``, ``band_keep``, ``band_compact``; voxels
 ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
 ``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``, ``gather_crossings``,
 ``face_thresholds``, ``polish_face`` (``em_face_line``), ``ray_crossings``,
 ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template ``grid_integrals``,
 ``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
 (``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``; and
-``median``, ``median_at``.
+``median``, ``median_at`` (a quickselect with branch-free partitions, which every kernel's
+median uses).
 """
 
 from __future__ import annotations
