@@ -49,9 +49,7 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     grid[ci, cj] = True
     labels, n = ndimage.label(grid, structure=_EIGHT)
     lab = labels[ci, cj] - 1
-    # The stable order of the labels, as the default (vectorized) sort of unique keys: a
-    # third of the stable sort's time.
-    order = np.argsort(lab.astype(np.int64) * len(lab) + np.arange(len(lab)))
+    order = np.argsort(lab, kind="stable")  # numpy radix-sorts the int32 labels: fast
     bounds = np.searchsorted(lab[order], np.arange(n + 1))
     clusters: list[Cluster] = []
     rejected: list[Rejection] = []
