@@ -585,18 +585,10 @@ class PalletDetector:
         ev2 = ev.recross(vp_level, f2)
         # Tighter solid band for the edges: the measured spread, not the worst-case threshold.
         t_fine = np.minimum(t_solid, np.maximum(0.004, 3.0 * refit.sigma_m))
-        # The lateral fit and the outer edges read the pocket band only: classify just the
-        # samples there (a margin past the heights both use; the same sums, a fraction of
-        # the samples).
-        band_lo, band_hi = tmpl.pocket_band
-        h_top = max(band_hi, max(band_lo + 0.01, 0.03) + 0.01) + 0.005
-        ev_band = ev2.subset((ev2.h >= band_lo - 0.005) & (ev2.h <= h_top))
-        solid2, through2 = classify(
-            ev_band, t_fine / 3.0, self.config.template.missing_through_weight
-        )
+        solid2, through2 = classify(ev2, t_fine / 3.0, self.config.template.missing_through_weight)
         s_c = m.s_center
         if cfg.pose.refine_lateral:
-            ds, prof_rms, n_prof = fit_lateral_offset(ev_band, solid2, through2, tmpl, s_c)
+            ds, prof_rms, n_prof = fit_lateral_offset(ev2, solid2, through2, tmpl, s_c)
             s_c += ds
         else:
             prof_rms, n_prof = float("nan"), 0
@@ -623,9 +615,7 @@ class PalletDetector:
                 center(),
                 info,
             )
-        edges = measure_outer_edges(
-            ev_band, solid2, through2, tmpl, s_c, cfg.width_gate.tolerance_m
-        )
+        edges = measure_outer_edges(ev2, solid2, through2, tmpl, s_c, cfg.width_gate.tolerance_m)
         width = edges.width(s_c)
         if width is not None and abs(width - tmpl.width) > cfg.width_gate.tolerance_m:
             return None, Rejection(
