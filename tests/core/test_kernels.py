@@ -357,6 +357,32 @@ def test_lattice_above_agrees_with_the_median():
     assert decided > 200
 
 
+def test_fine_profile_matches_numpy(monkeypatch):
+    from palletpose.core import pose
+    from palletpose.core.template import Evidence
+
+    rng = np.random.default_rng(19)
+    for trial in range(60):
+        n = int(rng.integers(0, 3000))
+        s = rng.uniform(-0.6, 0.6, n).astype(np.float32)
+        h = rng.uniform(-0.02, 0.2, n).astype(np.float32)
+        if n and trial % 3 == 0:
+            s[rng.random(n) < 0.1] = np.nan  # rays that miss the plane
+            h[rng.random(n) < 0.1] = np.nan
+        if trial % 4 == 0:
+            h = np.round(h, 2).astype(np.float32)  # samples on the band's bounds
+        solid = rng.random(n).astype(np.float32)
+        through = (1.0 - solid).astype(np.float32)
+        ev = Evidence(s, h, s, s, np.zeros((n, 3), np.float32), None)
+        args = (ev, solid, through, float(rng.uniform(-0.5, 0.0)), int(rng.integers(1, 400)))
+        h0, h1 = 0.03, float(rng.choice([0.05, 0.09, 0.1]))
+        got = pose._fine_profile(*args, h0, h1)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = pose._fine_profile(*args, h0, h1)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True)), trial
+
+
 def test_median_matches_numpy():
     rng = np.random.default_rng(11)
     for trial in range(600):

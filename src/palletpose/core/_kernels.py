@@ -13,7 +13,8 @@ By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floo
 ``face_thresholds``, ``polish_face`` (``em_face_line``), ``ray_crossings``,
 ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template ``grid_integrals``,
 ``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
-(``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``; and
+(``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``,
+``fine_profile``; and
 ``median``, ``median_at`` (a quickselect with branch-free partitions, which every kernel's
 median uses).
 """
@@ -35,6 +36,7 @@ __all__ = [
     "evidence_grid",
     "face_line_ransac",
     "face_thresholds",
+    "fine_profile",
     "floor_by_range",
     "floor_ranges",
     "gather_crossings",
@@ -286,6 +288,27 @@ if HAVE_NUMBA:
                 wsum += w[b]
             out[j] = acc / max(wsum, 1e-9)
         return out
+
+    @njit
+    def fine_profile(s, h, solid, through, s_lo, nbin, h0, h1, fine_bin):  # pragma: no cover
+        """``pose._fine_profile``: solid and through weight per fine bin along s of the
+        samples with h0 <= h <= h1, one pass (numpy's float32 comparisons and bin index,
+        float64 sums in sample order as bincount's)."""
+        S = np.zeros(nbin)
+        B = np.zeros(nbin)
+        lo = np.float32(h0)
+        hi = np.float32(h1)
+        s0 = np.float32(s_lo)
+        fb = np.float32(fine_bin)
+        for i in range(len(s)):
+            if not (h[i] >= lo and h[i] <= hi):
+                continue
+            k = np.floor((s[i] - s0) / fb)
+            if not (k >= 0 and k < nbin):
+                continue
+            S[int(k)] += np.float64(solid[i])
+            B[int(k)] += np.float64(through[i])
+        return S, B
 
     @njit
     def gather_crossings(
@@ -1664,4 +1687,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
-    lattice_above = None  # type: ignore[assignment]
+    lattice_above = fine_profile = None  # type: ignore[assignment]

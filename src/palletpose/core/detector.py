@@ -225,7 +225,7 @@ class PalletDetector:
         vp_level = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
         detections: list[Detection] = []
         rng = np.random.default_rng(cfg.face.seed)
-        vox_rng = np.linalg.norm(vox.centroid[:, :2] - vp_level[:2].astype(np.float32), axis=1)
+        vp_ab32 = vp_level[:2].astype(np.float32)
         for cl in clusters:
             cent = vox.centroid[cl.voxels]
             refs = vox.reference[cl.voxels]
@@ -236,9 +236,12 @@ class PalletDetector:
                 if low.sum() > 0:
                     keep[low] = statistical_outlier_mask(cent[low], cfg.outliers)
             with timer.stage("face_ransac"):
-                planes, notes = fit_face_planes(
-                    cent[keep], vox_rng[cl.voxels][keep], vp_level[:2], cfg.face, rng
-                )
+                face_cent = cent[keep]
+                # Horizontal range of the kept voxels (np.linalg.norm's value, written out:
+                # for the cluster's voxels only, not the whole band).
+                d_ab = face_cent[:, :2] - vp_ab32
+                face_rng = np.sqrt(d_ab[:, 0] * d_ab[:, 0] + d_ab[:, 1] * d_ab[:, 1])
+                planes, notes = fit_face_planes(face_cent, face_rng, vp_level[:2], cfg.face, rng)
             for reason, value, thr in notes:
                 rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center()))
             idx_keep = np.flatnonzero(keep)

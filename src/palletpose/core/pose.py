@@ -145,12 +145,15 @@ def _fine_profile(
     h1: float,
 ) -> tuple[F64, F64]:
     """Solid share and sample count per fine bin along s, over heights h0..h1."""
-    rows = (ev.h >= h0) & (ev.h <= h1)
-    k = np.floor((ev.s - np.float32(s_lo)) / np.float32(FINE_BIN))
-    ok = rows & (k >= 0) & (k < nbin)
-    ki = k[ok].astype(np.int64)
-    S = np.bincount(ki, weights=solid[ok], minlength=nbin)
-    B = np.bincount(ki, weights=through[ok], minlength=nbin)
+    if _k.HAVE_NUMBA and ev.s.dtype == np.float32 and ev.h.dtype == np.float32:
+        S, B = _k.fine_profile(ev.s, ev.h, solid, through, float(s_lo), nbin, h0, h1, FINE_BIN)
+    else:
+        rows = (ev.h >= h0) & (ev.h <= h1)
+        k = np.floor((ev.s - np.float32(s_lo)) / np.float32(FINE_BIN))
+        ok = rows & (k >= 0) & (k < nbin)
+        ki = k[ok].astype(np.int64)
+        S = np.bincount(ki, weights=solid[ok], minlength=nbin)
+        B = np.bincount(ki, weights=through[ok], minlength=nbin)
     n = S + B
     with np.errstate(invalid="ignore", divide="ignore"):
         p = np.where(n > 0, S / n, 0.0)
