@@ -1,0 +1,107 @@
+"""Check that a change leaves the detector's output exactly as it was (for exact speed-ups).
+
+    python benchmarks/compare_records.py save REF.pkl [--frames 120] [--presets d435,tof]
+    python benchmarks/compare_records.py compare REF.pkl
+
+``save`` runs the default detector on the benchmark frames of each preset (those of
+``palletpose bench``, seed 0) and stores every detection (type, face, pose, pockets, width,
+yaw, diagnostics) and every rejection record (stage, reason, value, threshold, candidate,
+centre, details). ``compare`` runs the current code on the same frames and reports the
+frames whose detections or rejection records differ, bit for bit; it exits with status 1 if
+any do. To compare two commits, save with one checked out (or ``PYTHONPATH`` at a worktree's
+``src``) and compare with the other. ``--cache DIR`` keeps the rendered frames between runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from palletpose import PalletDetector
+from palletpose.bench import FrameSet, prepare_frames
+
+__all__ = ["main", "records"]
+
+
+def _frames(preset: str, n: int, cache: Path | None) -> FrameSet:
+    path = None if cache is None else cache / f"{preset}_{n}.frames.pkl"
+    if path is not None and path.exists():
+        with path.open("rb") as f:
+            return pickle.load(f)
+    fs = prepare_frames(preset, n, seed=0)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("wb") as f:
+            pickle.dump(fs, f)
+    return fs
+
+
+def records(fs: FrameSet) -> list[tuple[list[Any], list[str]]]:
+    """Per frame: the detections' exact values and the rejection records' reprs."""
+    det = PalletDetector()
+    out = []
+    for frame in fs.frames:
+        r = det.detect(frame.depth)
+        dets = [
+            (
+                d.pallet_type,
+                d.face,
+                np.asarray(d.T_camera_pallet).tobytes(),
+                np.asarray(d.pockets).tobytes(),
+                d.face_width_m,
+                d.yaw_deg,
+                repr(d.diagnostics),
+            )
+            for d in r.detections
+        ]
+        rejs = [
+            repr((j.stage, j.reason, j.value, j.threshold, j.candidate, j.center, j.details))
+            for j in r.rejected
+        ]
+        out.append((dets, rejs))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("mode", choices=("save", "compare"))
+    ap.add_argument("reference", type=Path)
+    ap.add_argument("--frames", type=int, default=120, help="frames per preset (save)")
+    ap.add_argument("--presets", default="d435,oakd_pro,tof", help="comma list (save)")
+    ap.add_argument("--cache", type=Path, default=None, help="keep rendered frames here")
+    args = ap.parse_args(argv)
+    if args.mode == "save":
+        ref = {}
+        for preset in args.presets.split(","):
+            fs = _frames(preset, args.frames, args.cache)
+            ref[preset] = records(fs)
+            print(f"{preset}: {len(fs.frames)} frames recorded")
+        with args.reference.open("wb") as f:
+            pickle.dump(ref, f)
+        return 0
+    if not args.reference.exists():
+        print(f"reference: {args.reference} does not exist (run 'save' first)", file=sys.stderr)
+        return 2
+    with args.reference.open("rb") as f:
+        ref = pickle.load(f)
+    differing = 0
+    for preset, want in ref.items():
+        got = records(_frames(preset, len(want), args.cache))
+        det_diff = [i for i, (a, b) in enumerate(zip(want, got, strict=True)) if a[0] != b[0]]
+        rej_diff = [i for i, (a, b) in enumerate(zip(want, got, strict=True)) if a[1] != b[1]]
+        differing += len(set(det_diff) | set(rej_diff))
+        print(
+            f"{preset}: {len(want)} frames; detections differ in {len(det_diff)}"
+            f"{' ' + str(det_diff[:10]) if det_diff else ''}, rejection records in "
+            f"{len(rej_diff)}{' ' + str(rej_diff[:10]) if rej_diff else ''}"
+        )
+    return 1 if differing else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
