@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import Case, render_case
 
-from palletpose import DepthFrame
+from palletpose import DepthFrame, PalletDetector
 from palletpose.catalogue import get_pallet_type
 from palletpose.config import (
     BandConfig,
@@ -20,7 +20,13 @@ from palletpose.config import (
 from palletpose.core.band import BandPoints, band_points, level_frame, voxelize
 from palletpose.core.clustering import cluster_voxels
 from palletpose.core.face_plane import fit_face_planes, fit_line_lsq
-from palletpose.core.floor import FloorFitError, FloorNoise, estimate_floor, fit_floor_ransac
+from palletpose.core.floor import (
+    FloorFitError,
+    FloorNoise,
+    estimate_floor,
+    fit_floor_ransac,
+    noise_about_plane,
+)
 from palletpose.core.outliers import statistical_outlier_mask
 from palletpose.core.points import prepare_frame
 from palletpose.core.pose import fit_lateral_offset
@@ -58,6 +64,41 @@ def test_floor_from_the_mount_is_exact():
     assert floor.source == "mount"
     assert np.allclose(floor.normal, frame.T_world_camera[2, :3])
     assert floor.offset == pytest.approx(0.7)
+
+
+@pytest.mark.parametrize("numba", [True, False])
+def test_a_mounted_floor_measures_its_noise_as_a_fitted_one(numba, monkeypatch):
+    """The mount gives the plane, not the noise: a mounted camera's floor speckle is measured
+    about the mount's plane (the band's lower edge then clears it, as for a fitted floor)."""
+    from palletpose.core import _kernels
+
+    if numba and not _kernels.HAVE_NUMBA:
+        pytest.skip("numba is not installed (extra 'fast')")
+    monkeypatch.setattr(_kernels, "HAVE_NUMBA", numba)
+    frame = render_case(Case("epal", "short", 2.0, 0.0, 10.0, 0.7, 12.0), noise="default")
+    mounted = prepare_frame(frame.to_depth_frame(mount=True), PointsConfig())
+    fitted = prepare_frame(frame.to_depth_frame(mount=False), PointsConfig())
+    floor_m, noise_m = estimate_floor(mounted, FloorConfig())
+    _, noise_f = estimate_floor(fitted, FloorConfig())
+    assert floor_m.source == "mount" and floor_m.inliers > 1000
+    assert 0 < floor_m.rms_m < 0.02
+    for z in (1.0, 2.0, 3.0):
+        assert noise_m.sigma(z) == pytest.approx(noise_f.sigma(z), rel=0.2), z
+    # No floor in view (the samples are all far above it): no noise, and no failure.
+    away = floor_m.offset + 5.0
+    none, count, rms = noise_about_plane(mounted, FloorConfig(), floor_m.normal, away)
+    assert (none.c0, none.c2, count, rms) == (0.0, 0.0, 0, 0.0)
+
+
+def test_a_mounted_camera_detects_what_a_fitted_one_does():
+    frame = render_case(Case("epal", "short", 2.5, 0.2, 15.0, 0.7, 10.0), noise="default")
+    det = PalletDetector()
+    got = det.detect(frame.to_depth_frame(mount=True))
+    assert got.floor is not None and got.floor.source == "mount"
+    assert len(got.detections) == 1
+    d = got.detections[0]
+    gt = frame.gt[0]
+    assert np.linalg.norm(d.face_center - np.asarray(gt["face_center"])) < 0.02
 
 
 def test_floor_prefers_the_floor_over_a_deck_seen_from_above():

@@ -7,16 +7,15 @@ debugging). Kernels are compiled on first use and cached on disk by numba (``cac
 
 By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor
 ``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``,
-``refine_floor``; band ``band_select``, ``band_keep``, ``band_compact``; voxels
-``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``; face RANSAC
-``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``, ``gather_crossings``,
-``face_thresholds``, ``polish_face`` (``em_face_line``), ``ray_crossings``,
-``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template ``grid_integrals``,
-``score_templates`` (``template_scores``, ``rank_peaks``), ``check_parts``
-(``part_integrals``), ``clean_states``; pose ``refit_columns``, ``lateral_sse``,
-``fine_profile``; and
-``median``, ``median_at`` (a quickselect with branch-free partitions, which every kernel's
-median uses).
+``refine_floor``, ``floor_noise_about``; band ``band_select``, ``band_keep``,
+``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``;
+face RANSAC ``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``,
+``gather_crossings``, ``face_thresholds``, ``polish_face`` (``em_face_line``),
+``ray_crossings``, ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template
+``grid_integrals``, ``score_templates`` (``template_scores``, ``rank_peaks``),
+``check_parts`` (``part_integrals``), ``clean_states``; pose ``refit_columns``,
+``lateral_sse``, ``fine_profile``; and ``median``, ``median_at`` (a quickselect with
+branch-free partitions, which every kernel's median uses).
 """
 
 from __future__ import annotations
@@ -38,6 +37,7 @@ __all__ = [
     "face_thresholds",
     "fine_profile",
     "floor_by_range",
+    "floor_noise_about",
     "floor_ranges",
     "gather_crossings",
     "grid_integrals",
@@ -479,6 +479,37 @@ if HAVE_NUMBA:
             res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
         f0, f2 = _floor_noise(res, rng, mask)
         return n, off, mask, c0, c2, f0, f2
+
+    @njit
+    def floor_noise_about(pts, rng, thresh, n, off):  # pragma: no cover - compiled
+        """``floor.noise_about_plane`` on range-sorted samples, the plane (n, off) fixed:
+        (c0, c2, inliers, rms); c0 = c2 = 0 with fewer than ``min_inliers`` (checked by the
+        caller on the returned count)."""
+        N = pts.shape[0]
+        res = np.empty(N)
+        mask = np.empty(N, np.bool_)
+        for i in range(N):
+            res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
+            mask[i] = abs(res[i]) <= thresh[i]
+        tight = np.empty(N, np.bool_)
+        for _ in range(3):
+            c0, c2 = _floor_noise(res, rng, mask)
+            cnt = 0
+            for i in range(N):
+                sig = c0 + c2 * rng[i] * rng[i]
+                tight[i] = abs(res[i]) <= min(thresh[i], 0.004 + 3.0 * sig)
+                cnt += tight[i]
+            if cnt < 3:
+                break
+            mask[:] = tight
+        c0, c2 = _floor_noise(res, rng, mask)
+        cnt = 0
+        ss = 0.0
+        for i in range(N):
+            if mask[i]:
+                cnt += 1
+                ss += res[i] * res[i]
+        return c0, c2, cnt, np.sqrt(ss / cnt) if cnt else 0.0
 
     @njit
     def grid_integrals(S, B, nrow, pad):  # pragma: no cover - compiled
@@ -1687,4 +1718,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
-    lattice_above = fine_profile = None  # type: ignore[assignment]
+    lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]

@@ -29,6 +29,7 @@ __all__ = [
     "fit_floor_ransac",
     "floor_from_mount",
     "floor_noise",
+    "noise_about_plane",
     "track_floor",
 ]
 
@@ -392,11 +393,49 @@ def track_floor(
     return _estimate(frame, normal, offset, "tracked", pts_r[mask_r]), noise
 
 
+def noise_about_plane(
+    frame: PreparedFrame, config: FloorConfig, normal: F64, offset: float
+) -> tuple[FloorNoise, int, float]:
+    """Height noise of the floor about a known plane (a mount's floor), with the inlier count
+    and rms: the samples a fit would draw, inliers within the range-dependent threshold,
+    tightened to the measured noise as the refinement does, the plane held fixed. No noise
+    (zeros) when too little floor is in view."""
+    rng = np.random.default_rng(config.seed)
+    pts = _sample_floor_points(frame, config, rng)
+    if len(pts) < max(3, config.min_inliers):
+        return FloorNoise(0.0, 0.0), 0, 0.0
+    _, (_, pts_r, rng_r, thr_r) = _ranged(pts, frame.viewpoint, config)
+    n = np.asarray(normal, dtype=np.float64)
+    if _k.HAVE_NUMBA:
+        c0, c2, count, rms = _k.floor_noise_about(pts_r, rng_r, thr_r, n, float(offset))
+        if count < config.min_inliers:
+            return FloorNoise(0.0, 0.0), int(count), 0.0
+        return FloorNoise(float(c0), float(c2)), int(count), float(rms)
+    res = pts_r @ n + float(offset)
+    mask = np.abs(res) <= thr_r
+    if int(mask.sum()) < config.min_inliers:
+        return FloorNoise(0.0, 0.0), int(mask.sum()), 0.0
+    for _ in range(3):
+        noise = _noise_of(res[mask], rng_r[mask])
+        tight = np.abs(res) <= np.minimum(thr_r, 0.004 + 3.0 * np.asarray(noise.sigma(rng_r)))
+        if int(tight.sum()) < 3:
+            break
+        mask = tight
+    inl = res[mask]
+    return _noise_of(inl, rng_r[mask]), len(inl), float(np.sqrt(np.mean(inl**2)))
+
+
 def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEstimate, FloorNoise]:
-    """The floor of ``frame``: from its mount when given (mode auto/mount), else fitted."""
+    """The floor of ``frame``: from its mount when given (mode auto/mount), else fitted.
+
+    With a mount the plane is the mount's; its height noise is still measured on the floor
+    samples (a mounted camera is no less noisy), so that the band's lower edge clears the
+    floor's speckle as it does for a fitted floor."""
     if config.mode in ("auto", "mount") and frame.T_base_input is not None:
         fl = floor_from_mount(frame.T_base_input)
-        return fl, FloorNoise(0.0, 0.0)
+        noise, inliers, rms = noise_about_plane(frame, config, fl.normal, fl.offset)
+        fl.inliers, fl.rms_m = inliers, rms
+        return fl, noise
     if config.mode == "mount":
         raise ValueError("floor.mode is 'mount' but the frame has no T_base_camera/T_base_cloud")
     rng = np.random.default_rng(config.seed)
