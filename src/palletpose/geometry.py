@@ -48,14 +48,20 @@ def check_transform(T: Any, name: str = "transform") -> F64:
     arr = np.asarray(T, dtype=np.float64)
     if arr.shape != (4, 4):
         raise ValueError(f"{name}: expected a 4x4 matrix, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains NaN or inf")
-    if not np.allclose(arr[3], (0, 0, 0, 1), atol=1e-6):
+    # np.allclose's tests (|a - b| <= atol + 1e-5 |b|) written out: a mount is checked on
+    # every frame, and allclose's set-up costs several times the arithmetic.
+    if not (np.abs(arr[3] - _LAST_ROW) <= 1e-6 + 1e-5 * _LAST_ROW).all():
         raise ValueError(f"{name}: last row must be [0, 0, 0, 1], got {arr[3].tolist()}")
     R = arr[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
+    if not (np.abs(R.T @ R - _EYE3) <= 1e-4 + 1e-5 * _EYE3).all() or np.linalg.det(R) < 0:
         raise ValueError(f"{name}: the rotation block is not a proper rotation")
     return arr
+
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_EYE3 = np.eye(3)
 
 
 def make_transform(R: Any = None, t: Any = None) -> F64:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from palletpose.geometry import cross3, signed_angle_about, stable_argsort
+from palletpose.geometry import check_transform, cross3, signed_angle_about, stable_argsort
 
 
 def test_cross3_is_numpys_cross_bit_for_bit():
@@ -54,3 +54,29 @@ def test_stable_argsort_is_numpys_stable_order():
 def test_stable_argsort_rejects_other_shapes():
     with pytest.raises(ValueError, match="x: expected a 1-D array"):
         stable_argsort(np.zeros((2, 2)))
+
+
+def test_check_transform_accepts_what_allclose_accepts():
+    """The written-out tolerance tests decide as np.allclose would, near their bounds too."""
+    rng = np.random.default_rng(14)
+    for trial in range(400):
+        T = np.eye(4)
+        a = rng.uniform(-np.pi, np.pi)
+        T[:3, :3] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+        T[:3, 3] = rng.normal(size=3)
+        scale = 10.0 ** rng.uniform(-7, -3)
+        T[3] += rng.normal(size=4) * scale * (trial % 2)
+        T[:3, :3] += rng.normal(size=(3, 3)) * scale * (trial % 3 == 0)
+        R = T[:3, :3]
+        want = (
+            np.allclose(T[3], (0, 0, 0, 1), atol=1e-6)
+            and np.allclose(R.T @ R, np.eye(3), atol=1e-4)
+            and np.linalg.det(R) >= 0
+        )
+        try:
+            check_transform(T, "T_base_camera")
+            got = True
+        except ValueError as e:
+            assert str(e).startswith("T_base_camera: ")
+            got = False
+        assert got == want, trial
