@@ -422,6 +422,8 @@ def noise_about_plane(
             break
         mask = tight
     inl = res[mask]
+    if len(inl) < config.min_inliers:  # as the compiled path: judged on the final inliers
+        return FloorNoise(0.0, 0.0), len(inl), 0.0
     return _noise_of(inl, rng_r[mask]), len(inl), float(np.sqrt(np.mean(inl**2)))
 
 
