@@ -77,6 +77,8 @@ if os.environ.get("PALLETPOSE_NO_NUMBA", "") not in ("1", "true", "yes"):
 
 if HAVE_NUMBA:
     njit = numba.njit(cache=True, nogil=True, fastmath=False)
+    # Small helpers whose call would cost more than their body on the hottest loops.
+    njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
 
     @njit
     def _select_scratch(a, k):  # pragma: no cover - compiled
@@ -233,6 +235,42 @@ if HAVE_NUMBA:
         return cost, count
 
     @njit
+    def _plane32(vp, fn, foff, origin, lat, ref):  # pragma: no cover - compiled
+        """The float32 constants of a face plane's ray crossings: (f_o, n0, n1, off, o0, o1,
+        o2, g0, g1, l0, l1, ref); f_o is the viewpoint's signed distance."""
+        return (
+            np.float32(vp[0] * fn[0] + vp[1] * fn[1] + foff),
+            np.float32(fn[0]),
+            np.float32(fn[1]),
+            np.float32(foff),
+            np.float32(vp[0]),
+            np.float32(vp[1]),
+            np.float32(vp[2]),
+            np.float32(origin[0]),
+            np.float32(origin[1]),
+            np.float32(lat[0]),
+            np.float32(lat[1]),
+            np.float32(ref),
+        )
+
+    @njit
+    def _distance32(pl, a, b):  # pragma: no cover - compiled
+        """Signed float32 distance of level point (a, b) to the plane ``pl`` (:func:`_plane32`)."""
+        return a * pl[1] + b * pl[2] + pl[3]
+
+    @njit
+    def _cross32(pl, a, b, c, f_q):  # pragma: no cover - compiled
+        """Crossing (ok, s, h) of the viewpoint→(a, b, c) ray with the plane ``pl`` given the
+        point's distance ``f_q``; not ok where the ray heads away from the sensor side."""
+        den = pl[0] - f_q
+        if not den > 1e-6:
+            return False, np.float32(np.nan), np.float32(np.nan)
+        lam = pl[0] / den
+        ca = pl[4] + lam * (a - pl[4]) - pl[7]
+        cb = pl[5] + lam * (b - pl[5]) - pl[8]
+        return True, ca * pl[9] + cb * pl[10], pl[6] + lam * (c - pl[6]) - pl[11]
+
+    @njit
     def ray_crossings(level, vp, fn, foff, origin, lat, ref):  # pragma: no cover - compiled
         """Crossing (s, h) of each viewpoint→point ray with the face plane (NaN where the ray
         heads away from the sensor side) and the point's signed distance, float32."""
@@ -240,24 +278,11 @@ if HAVE_NUMBA:
         s_out = np.empty(N, np.float32)
         h_out = np.empty(N, np.float32)
         d_out = np.empty(N, np.float32)
-        f_o = np.float32(vp[0] * fn[0] + vp[1] * fn[1] + foff)
-        n0, n1, off = np.float32(fn[0]), np.float32(fn[1]), np.float32(foff)
-        o0, o1, o2 = np.float32(vp[0]), np.float32(vp[1]), np.float32(vp[2])
-        g0, g1 = np.float32(origin[0]), np.float32(origin[1])
-        l0, l1, rf = np.float32(lat[0]), np.float32(lat[1]), np.float32(ref)
+        pl = _plane32(vp, fn, foff, origin, lat, ref)
         for i in range(N):
-            f_q = level[i, 0] * n0 + level[i, 1] * n1 + off
+            f_q = _distance32(pl, level[i, 0], level[i, 1])
             d_out[i] = f_q
-            den = f_o - f_q
-            if den > 1e-6:
-                lam = f_o / den
-                ca = o0 + lam * (level[i, 0] - o0) - g0
-                cb = o1 + lam * (level[i, 1] - o1) - g1
-                s_out[i] = ca * l0 + cb * l1
-                h_out[i] = o2 + lam * (level[i, 2] - o2) - rf
-            else:
-                s_out[i] = np.nan
-                h_out[i] = np.nan
+            _, s_out[i], h_out[i] = _cross32(pl, level[i, 0], level[i, 1], level[i, 2], f_q)
         return s_out, h_out, d_out
 
     @njit
@@ -1113,25 +1138,16 @@ if HAVE_NUMBA:
         for it in range(iters):
             count = 0
             if it:
-                # ``ray_crossings`` against the current plane, its float32 arithmetic step by
-                # step, but the crossing only where the distance is within the solid band.
-                f_o = np.float32(vp[0] * n[0] + vp[1] * n[1] + off)
-                n0, n1, off32 = np.float32(n[0]), np.float32(n[1]), np.float32(off)
-                o0, o1, o2 = np.float32(vp[0]), np.float32(vp[1]), np.float32(vp[2])
-                g0, g1 = np.float32(org[0]), np.float32(org[1])
-                l0, l1, rf = np.float32(n[1]), np.float32(-n[0]), np.float32(ref)
+                # ``ray_crossings`` against the current plane, the crossing only where the
+                # distance is within the solid band.
+                pl = _plane32(vp, n, off, org, np.array([n[1], -n[0]]), ref)
                 for i in range(N):
-                    f_q = level[i, 0] * n0 + level[i, 1] * n1 + off32
+                    f_q = _distance32(pl, level[i, 0], level[i, 1])
                     ok = False
                     if abs(f_q) <= t32:
-                        den = f_o - f_q
-                        if den > 1e-6:  # else the crossing is NaN: never selected
-                            lam = f_o / den
-                            hi = o2 + lam * (level[i, 2] - o2) - rf
-                            if hi >= lo and hi <= top:
-                                ca = o0 + lam * (level[i, 0] - o0) - g0
-                                cb = o1 + lam * (level[i, 1] - o1) - g1
-                                ok = _in_columns(ca * l0 + cb * l1 - sc, cols)
+                        crossed, si, hi = _cross32(pl, level[i, 0], level[i, 1], level[i, 2], f_q)
+                        if crossed and hi >= lo and hi <= top:
+                            ok = _in_columns(si - sc, cols)
                     sel[i] = ok
                     count += ok
             else:
@@ -1263,13 +1279,9 @@ if HAVE_NUMBA:
             k = n[0] * org[0] + n[1] * org[1] + off
             org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
         sigma = max(t_med / 3.0, sigma_floor)
-        # The samples on the face (against the refitted plane: ``ray_crossings``' float32
-        # arithmetic, step by step), and the spread in front of the plane, in one pass.
-        f_o = np.float32(vp[0] * n[0] + vp[1] * n[1] + off)
-        n0, n1_, off32 = np.float32(n[0]), np.float32(n[1]), np.float32(off)
-        o0, o1, o2 = np.float32(vp[0]), np.float32(vp[1]), np.float32(vp[2])
-        g0, g1 = np.float32(org[0]), np.float32(org[1])
-        l0, l1, rf = np.float32(n[1]), np.float32(-n[0]), np.float32(ref)
+        # The samples on the face (against the refitted plane, as ``ray_crossings`` has them),
+        # and the spread in front of the plane, in one pass.
+        pl = _plane32(vp, n, off, org, np.array([n[1], -n[0]]), ref)
         ab_all = np.empty((M, 2))
         front = np.empty(M)
         non = 0
@@ -1279,17 +1291,10 @@ if HAVE_NUMBA:
             if missing[i]:
                 continue
             if status == 1:
-                la = level[i, 0]
-                lb = level[i, 1]
-                f_q = la * n0 + lb * n1_ + off32
-                den = f_o - f_q
-                if not den > 1e-6:
-                    continue  # the crossing is NaN
-                lam = f_o / den
-                hm = o2 + lam * (level[i, 2] - o2) - rf
-                ca = o0 + lam * (la - o0) - g0
-                cb = o1 + lam * (lb - o1) - g1
-                sm = ca * l0 + cb * l1
+                f_q = _distance32(pl, level[i, 0], level[i, 1])
+                crossed, sm, hm = _cross32(pl, level[i, 0], level[i, 1], level[i, 2], f_q)
+                if not crossed:
+                    continue
             else:
                 hm = h[i]
                 sm = s[i]
@@ -1345,6 +1350,26 @@ if HAVE_NUMBA:
             t -= 1
         best2[t] = d2
 
+    @njit_inline
+    def _scan_side(P, Q, m, step, best2, k):  # pragma: no cover - compiled
+        """From point m of the sweep outwards by ``step`` (+1 up, -1 down), until the gap along
+        the sweep axis ``Q`` alone exceeds the k-th squared distance in ``best2``."""
+        slack = 1.0 + 1e-9  # stop only clearly past the k-th: rounding cannot drop a point
+        x, y, z, q = P[m, 0], P[m, 1], P[m, 2], Q[m]
+        end = P.shape[0] if step > 0 else -1
+        j = m + step
+        while j != end:
+            g = Q[j] - q
+            if g * g > best2[k - 1] * slack:
+                break
+            dx = P[j, 0] - x
+            dy = P[j, 1] - y
+            dz = P[j, 2] - z
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 < best2[k - 1]:
+                _keep_smallest(best2, k, d2)
+            j += step
+
     @njit
     def knn_mean_distances(pts, k):  # pragma: no cover - compiled
         """Mean distance of each point to its ``k`` nearest others (exact, as a k-d tree).
@@ -1370,36 +1395,11 @@ if HAVE_NUMBA:
         out = np.empty(n)
         best2 = np.empty(k)
         best = np.empty(k)
-        slack = 1.0 + 1e-9  # stop only clearly past the k-th: rounding cannot drop a point
         for m in range(n):
-            x, y, z = P[m, 0], P[m, 1], P[m, 2]
-            q = Q[m]
             for t in range(k):
                 best2[t] = np.inf
-            j = m + 1
-            while j < n:
-                g = Q[j] - q
-                if g * g > best2[k - 1] * slack:
-                    break
-                dx = P[j, 0] - x
-                dy = P[j, 1] - y
-                dz = P[j, 2] - z
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < best2[k - 1]:
-                    _keep_smallest(best2, k, d2)
-                j += 1
-            j = m - 1
-            while j >= 0:
-                g = q - Q[j]
-                if g * g > best2[k - 1] * slack:
-                    break
-                dx = P[j, 0] - x
-                dy = P[j, 1] - y
-                dz = P[j, 2] - z
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < best2[k - 1]:
-                    _keep_smallest(best2, k, d2)
-                j -= 1
+            _scan_side(P, Q, m, 1, best2, k)
+            _scan_side(P, Q, m, -1, best2, k)
             for t in range(k):
                 best[t] = np.sqrt(best2[t])
             out[order[m]] = _pairwise_mean(best, k)
