@@ -403,6 +403,37 @@ def test_median_matches_numpy():
     assert float(K.median(np.array([-np.inf, 1.0, -np.inf]))) == -np.inf
 
 
+def test_bracketed_median_falls_back_when_the_median_escapes_the_bracket():
+    # From 256 values the median is selected between two pivots drawn from a strided
+    # sample; a sample that misrepresents the values (sorted halves, a run of one value
+    # where the sample lands) puts the median outside, and the full selection must give it.
+    rng = np.random.default_rng(13)
+    cases = [np.full(256, 0.25), np.r_[np.zeros(200), np.ones(57)]]
+    for n in (256, 257, 300, 1025, 4096):
+        x = rng.normal(0, 1, n)
+        cases.append(x)
+        cases.append(np.sort(x))
+        step = n // 64
+        y = x.copy()
+        y[step >> 1 :: step] = 50.0  # every sampled value far above all others
+        cases.append(y)
+        z = x.copy()
+        z[step >> 1 :: step] = -50.0
+        cases.append(z)
+    escaped = 0
+    for i, x in enumerate(cases):
+        for dtype in (np.float64, np.float32):
+            v = x.astype(dtype)
+            assert float(K.median(v)) == float(np.median(v)), (i, dtype)
+            a = v.copy()
+            settled, got = K._median_bracketed(a, len(v) >> 1, len(v) % 2 == 0)
+            assert np.array_equal(np.sort(a), np.sort(v)), i  # values kept (a permutation)
+            if settled:
+                assert float(got) == float(np.median(v)), (i, dtype)
+            escaped += not settled
+    assert escaped >= 10  # the adversarial samples did put the median outside
+
+
 def test_selection_gives_the_order_statistic_and_partitions():
     rng = np.random.default_rng(12)
     for trial in range(200):

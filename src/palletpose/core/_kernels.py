@@ -131,6 +131,49 @@ if HAVE_NUMBA:
         return True, a[k]
 
     @njit
+    def _median_bracketed(a, k, even):  # pragma: no cover - compiled
+        """The median (rank k; with ``even`` the mean of ranks k - 1 and k) from the values
+        between two pivots taken from a strided sample of 64: one pass keeps the values
+        between them (a quarter, typically) and the selection runs on those. Returns
+        (settled, value); not settled (the median outside the bracket, 1 call in ~20, or
+        all values equal) the caller selects on all. Reorders ``a``."""
+        n = len(a)
+        m = 64
+        step = n // m
+        smp = np.empty(m)
+        for t in range(m):
+            smp[t] = a[t * step + (step >> 1)]
+        c = (k * m) // n
+        i_lo = max(c - 8, 0)
+        i_hi = min(c + 8, m - 1)
+        _, lo = _select_scratch(smp, i_lo)
+        _, hi = _select_scratch(smp[i_lo:], i_hi - i_lo)
+        # Swap the values in [lo, hi] to the front of ``a`` (branch-free, as the partitions;
+        # the values stay those of ``a`` for the caller's fallback), counting those below lo.
+        below = 0
+        nm = 0
+        for i in range(n):
+            v = a[i]
+            a[i] = a[nm]
+            a[nm] = v
+            nm += (v >= lo) & (v <= hi)
+            below += v < lo
+        r = k - below
+        if r < 1 or r >= nm:
+            return False, 0.0
+        mid = a[:nm]
+        settled, b = _select_scratch(mid, r)
+        if not settled:
+            return False, 0.0
+        if not even:
+            return True, b
+        top = mid[0]
+        for i in range(1, r):
+            if mid[i] > top:
+                top = mid[i]
+        return True, (top + b) / 2
+
+    @njit
     def _median_scratch(a):  # pragma: no cover - compiled
         """``np.median(a)`` (the same value, numba's expression for the mean of the middle
         two), reordering ``a``."""
@@ -141,6 +184,10 @@ if HAVE_NUMBA:
         if n == 0:
             return np.median(a)
         k = n >> 1
+        if n >= 256:
+            settled, v = _median_bracketed(a, k, (n & 1) == 0)
+            if settled:
+                return v
         settled, b = _select_scratch(a, k)
         if not settled:
             return np.median(a)  # the plain selection (same value)
@@ -409,33 +456,53 @@ if HAVE_NUMBA:
 
     @njit
     def _floor_lsq(pts, mask, w, up):  # pragma: no cover - compiled
+        # Scalar running sums (an array's stay in memory, each add waiting on the last
+        # store): the same sums in the same order.
         sw = 0.0
-        c = np.zeros(3)
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
         for i in range(pts.shape[0]):
             if mask[i]:
-                sw += w[i]
-                for j in range(3):
-                    c[j] += w[i] * pts[i, j]
-        c /= sw
-        C = np.zeros((3, 3))
-        for i in range(pts.shape[0]):
-            if mask[i]:
-                d0, d1, d2 = pts[i, 0] - c[0], pts[i, 1] - c[1], pts[i, 2] - c[2]
                 wi = w[i]
-                C[0, 0] += wi * d0 * d0
-                C[0, 1] += wi * d0 * d1
-                C[0, 2] += wi * d0 * d2
-                C[1, 1] += wi * d1 * d1
-                C[1, 2] += wi * d1 * d2
-                C[2, 2] += wi * d2 * d2
-        C[1, 0] = C[0, 1]
-        C[2, 0] = C[0, 2]
-        C[2, 1] = C[1, 2]
+                sw += wi
+                c0 += wi * pts[i, 0]
+                c1 += wi * pts[i, 1]
+                c2 += wi * pts[i, 2]
+        c0 /= sw
+        c1 /= sw
+        c2 /= sw
+        s00 = 0.0
+        s01 = 0.0
+        s02 = 0.0
+        s11 = 0.0
+        s12 = 0.0
+        s22 = 0.0
+        for i in range(pts.shape[0]):
+            if mask[i]:
+                d0, d1, d2 = pts[i, 0] - c0, pts[i, 1] - c1, pts[i, 2] - c2
+                wi = w[i]
+                s00 += wi * d0 * d0
+                s01 += wi * d0 * d1
+                s02 += wi * d0 * d2
+                s11 += wi * d1 * d1
+                s12 += wi * d1 * d2
+                s22 += wi * d2 * d2
+        C = np.empty((3, 3))
+        C[0, 0] = s00
+        C[0, 1] = s01
+        C[0, 2] = s02
+        C[1, 1] = s11
+        C[1, 2] = s12
+        C[2, 2] = s22
+        C[1, 0] = s01
+        C[2, 0] = s02
+        C[2, 1] = s12
         _, vecs = np.linalg.eigh(C)
         n = vecs[:, 0].copy()
         if n[0] * up[0] + n[1] * up[1] + n[2] * up[2] < 0:
             n = -n
-        return n, -(n[0] * c[0] + n[1] * c[1] + n[2] * c[2])
+        return n, -(n[0] * c0 + n[1] * c1 + n[2] * c2)
 
     @njit
     def _floor_noise(res, rng, mask):  # pragma: no cover - compiled

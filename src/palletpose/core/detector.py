@@ -12,7 +12,6 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import replace
 
 import numpy as np
@@ -130,17 +129,31 @@ class _Centre:
         return self._value
 
 
+class _Stage:
+    """One timed span of a stage (a plain class: a ``contextmanager`` generator costs
+    several times as much, on ~50 spans a frame)."""
+
+    __slots__ = ("_ms", "_name", "_t")
+
+    def __init__(self, ms: dict[str, float], name: str) -> None:
+        self._ms = ms
+        self._name = name
+        self._t = 0.0
+
+    def __enter__(self) -> None:
+        self._t = time.perf_counter()
+
+    def __exit__(self, *exc: object) -> None:
+        ms = self._ms
+        ms[self._name] = ms.get(self._name, 0.0) + 1000.0 * (time.perf_counter() - self._t)
+
+
 class _Timer:
     def __init__(self) -> None:
         self.ms: dict[str, float] = {}
 
-    @contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        t = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.ms[name] = self.ms.get(name, 0.0) + 1000.0 * (time.perf_counter() - t)
+    def stage(self, name: str) -> _Stage:
+        return _Stage(self.ms, name)
 
 
 class PalletDetector:
