@@ -586,3 +586,38 @@ def test_knn_mean_distances_equal_the_kd_tree():
             got = K.knn_mean_distances(np.ascontiguousarray(pts, dtype=np.float64), k)
             want = cKDTree(pts).query(pts, k=k + 1)[0][:, 1:].mean(axis=1)
             assert np.array_equal(got, want), (len(pts), k)
+
+
+def test_cluster_cells_groups_as_scipy_labels(monkeypatch):
+    from palletpose.config import ClusterConfig
+    from palletpose.core import clustering
+    from palletpose.core.band import VoxelSet
+
+    rng = np.random.default_rng(14)
+    config = ClusterConfig(min_voxels=3, min_extent_m=0.1)
+    for trial in range(300):
+        n = int(rng.integers(1, 600))
+        if trial % 3:
+            # Scattered blobs, lines and specks: components that touch only diagonally, and
+            # U shapes whose arms join late in the raster scan (labels merged after the fact).
+            t = rng.uniform(0, 1, n)
+            ab = np.stack([t * 3.0, np.sin(t * rng.uniform(2, 20)) * 0.5], axis=1)
+            ab += rng.normal(0, rng.uniform(0.005, 0.05), (n, 2))
+        else:
+            ab = rng.uniform(-1.5, 1.5, (n, 2))
+        cent = np.c_[ab, rng.uniform(0, 0.2, n)].astype(np.float32)
+        vox = VoxelSet(cent, np.ones(n, np.int64), np.arange(n), np.zeros(n, np.float32))
+        order, bounds, extent = K.cluster_cells(np.ascontiguousarray(cent[:, :2]), 0.04)
+        o2, b2, _ = clustering._grouped(cent[:, :2], 0.04)
+        assert np.array_equal(order, o2) and np.array_equal(bounds, b2), trial
+        for k in range(len(bounds) - 1):
+            c = cent[order[bounds[k] : bounds[k + 1]]]
+            assert extent[k] == max(np.ptp(c[:, 0]), np.ptp(c[:, 1])), trial
+        got = clustering.cluster_voxels(vox, config)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = clustering.cluster_voxels(vox, config)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        assert [(c.index, c.voxels.tolist()) for c in got[0]] == [
+            (c.index, c.voxels.tolist()) for c in want[0]
+        ], trial
+        assert got[1] == want[1], trial

@@ -31,6 +31,7 @@ __all__ = [
     "band_select",
     "check_parts",
     "clean_states",
+    "cluster_cells",
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
@@ -1629,6 +1630,107 @@ if HAVE_NUMBA:
         for i in range(N):
             key[i] = ((ijk[i, 0] - lo[0]) * d1 + (ijk[i, 1] - lo[1])) * d2 + (ijk[i, 2] - lo[2])
         return key
+
+    @njit
+    def _find(parent, x):  # pragma: no cover - compiled
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    @njit
+    def cluster_cells(ab, tol):  # pragma: no cover - compiled
+        """``clustering.cluster_voxels``' grouping: the 8-connected components of the
+        occupied ``tol`` cells of the voxels' (a, b), labelled as ``scipy.ndimage.label``
+        does (in raster order of first occurrence). Returns (order, bounds, extent): the
+        voxels grouped by label, each group in voxel order (a stable sort by label), the
+        group bounds into ``order`` (labels + 1), and each group's larger span in a or b."""
+        V = ab.shape[0]
+        t = np.float32(tol)
+        ci = np.empty(V, np.int64)
+        cj = np.empty(V, np.int64)
+        for v in range(V):
+            ci[v] = np.int64(np.floor(ab[v, 0] / t))
+            cj[v] = np.int64(np.floor(ab[v, 1] / t))
+        i0 = ci.min()
+        j0 = cj.min()
+        R = ci.max() - i0 + 1
+        C = cj.max() - j0 + 1
+        cell = np.full(R * C, -1, np.int64)  # provisional label of each occupied cell
+        for v in range(V):
+            cell[(ci[v] - i0) * C + (cj[v] - j0)] = 0
+        parent = np.empty(R * C, np.int64)
+        nprov = 0
+        for r in range(R):
+            for c in range(C):
+                k = r * C + c
+                if cell[k] < 0:
+                    continue
+                lab = -1
+                # The four neighbours already scanned (up-left, up, up-right, left).
+                for dr, dc in ((-1, -1), (-1, 0), (-1, 1), (0, -1)):
+                    rr = r + dr
+                    cc = c + dc
+                    if rr < 0 or cc < 0 or cc >= C:
+                        continue
+                    q = cell[rr * C + cc]
+                    if q < 0:
+                        continue
+                    if lab < 0:
+                        lab = _find(parent, q)
+                    else:
+                        a = _find(parent, q)
+                        if a != lab:
+                            # Keep the smaller root (the earlier in raster order).
+                            if a < lab:
+                                parent[lab] = a
+                                lab = a
+                            else:
+                                parent[a] = lab
+                if lab < 0:
+                    parent[nprov] = nprov
+                    lab = nprov
+                    nprov += 1
+                cell[k] = lab
+        # Final labels in order of first raster occurrence (each root's own order).
+        final = np.full(nprov, -1, np.int64)
+        n = 0
+        for p in range(nprov):
+            root = _find(parent, p)
+            if final[root] < 0:
+                final[root] = n
+                n += 1
+            final[p] = final[root]
+        lab_of = np.empty(V, np.int64)
+        counts = np.zeros(n, np.int64)
+        for v in range(V):
+            lv = final[cell[(ci[v] - i0) * C + (cj[v] - j0)]]
+            lab_of[v] = lv
+            counts[lv] += 1
+        bounds = np.zeros(n + 1, np.int64)
+        for g in range(n):
+            bounds[g + 1] = bounds[g] + counts[g]
+        fill = bounds[:n].copy()
+        order = np.empty(V, np.int64)
+        for v in range(V):
+            g = lab_of[v]
+            order[fill[g]] = v
+            fill[g] += 1
+        extent = np.zeros(n, np.float32)
+        for g in range(n):
+            first = order[bounds[g]]
+            amin = ab[first, 0]
+            amax = amin
+            bmin = ab[first, 1]
+            bmax = bmin
+            for m in range(bounds[g] + 1, bounds[g + 1]):
+                v = order[m]
+                amin = min(amin, ab[v, 0])
+                amax = max(amax, ab[v, 0])
+                bmin = min(bmin, ab[v, 1])
+                bmax = max(bmax, ab[v, 1])
+            extent[g] = max(amax - amin, bmax - bmin)
+        return order, bounds, extent
 
     @njit
     def voxel_reduce(q, key, perm, reference):  # pragma: no cover - compiled

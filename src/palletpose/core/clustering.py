@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from palletpose.config import ClusterConfig
+from palletpose.core import _kernels as _k
 from palletpose.core.band import VoxelSet
 from palletpose.types import Rejection
 
@@ -37,12 +38,11 @@ def _centre(c: NDArray[np.float32]) -> tuple[float, ...]:
     return tuple(float(x) for x in c.mean(axis=0))
 
 
-def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster], list[Rejection]]:
-    """Label connected voxel groups; drop those too small, too large or too narrow."""
-    if len(vox.count) == 0:
-        return [], []
-    ab = vox.centroid[:, :2]
-    cell = np.floor(ab / np.float32(config.tolerance_m)).astype(np.int64)
+def _grouped(ab: NDArray[np.float32], tolerance: float) -> tuple[NDArray, NDArray, None]:
+    """Voxels grouped by connected cell component: (order, bounds) as the compiled
+    ``cluster_cells`` gives them (labels in scipy's raster order, groups in voxel order);
+    the extents are left to the caller, for the groups that need one."""
+    cell = np.floor(ab / np.float32(tolerance)).astype(np.int64)
     # Per column: a reduction along axis 0 of an N×2 array is several times slower.
     ci, cj = cell[:, 0] - cell[:, 0].min(), cell[:, 1] - cell[:, 1].min()
     grid = np.zeros((int(ci.max()) + 1, int(cj.max()) + 1), dtype=bool)
@@ -51,21 +51,40 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     lab = labels[ci, cj] - 1
     order = np.argsort(lab, kind="stable")  # numpy radix-sorts the int32 labels: fast
     bounds = np.searchsorted(lab[order], np.arange(n + 1))
+    return order, bounds, None
+
+
+def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster], list[Rejection]]:
+    """Label connected voxel groups; drop those too small, too large or too narrow."""
+    if len(vox.count) == 0:
+        return [], []
+    extents: NDArray[np.float32] | None
+    if _k.HAVE_NUMBA:
+        order, bounds, extents = _k.cluster_cells(
+            np.ascontiguousarray(vox.centroid[:, :2]), float(config.tolerance_m)
+        )
+    else:
+        order, bounds, extents = _grouped(vox.centroid[:, :2], config.tolerance_m)
     clusters: list[Cluster] = []
     rejected: list[Rejection] = []
     # Specks (most labels) are not worth a diagnostic line each, nor a Python step.
     for k in np.flatnonzero(np.diff(bounds) >= config.min_voxels).tolist():
         members = order[bounds[k] : bounds[k + 1]]
-        c = vox.centroid[members]
         if len(members) > config.max_voxels:
+            c = vox.centroid[members]
             rejected.append(
                 Rejection(
                     "cluster", "too many voxels", len(members), config.max_voxels, k, _centre(c)
                 )
             )
             continue
-        extent = float(max(np.ptp(c[:, 0]), np.ptp(c[:, 1])))
+        if extents is not None:
+            extent = float(extents[k])
+        else:
+            c = vox.centroid[members]
+            extent = float(max(np.ptp(c[:, 0]), np.ptp(c[:, 1])))
         if extent < config.min_extent_m:
+            c = vox.centroid[members]
             rejected.append(
                 Rejection(
                     "cluster",

@@ -103,8 +103,8 @@ def fit_face_planes(
         thr = thresh_all[remaining]
         n_pts = len(ab)
         K = config.iterations
-        i = generator.integers(0, n_pts, K)
-        j = generator.integers(0, n_pts, K)
+        # One draw for both ends of the pairs (the stream of two draws of K, in one call).
+        i, j = generator.integers(0, n_pts, (2, K))
         min_len = min(0.1, 0.5 * min_span_m)
         if _k.HAVE_NUMBA:
             status, value, normal, offset, mask, anchor, span, ang = _k.face_line_ransac(

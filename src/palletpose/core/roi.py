@@ -3,6 +3,8 @@ whose rays cross it."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -45,21 +47,27 @@ def _project_roi(
     assert intr is not None
     pc = lf.from_level(corners_level)
     z = pc[:, 2]
-    if np.all(z <= 0.05):
+    # Four corners: Python's min/max and floor on their floats (numpy's calls cost more
+    # than the arithmetic here).
+    zs = z.tolist()
+    if all(x <= 0.05 for x in zs):
         return None, None
-    if np.any(z <= 0.05):
+    if any(x <= 0.05 for x in zs):
         return (0, intr.height, 0, intr.width), None
     u = intr.fx * pc[:, 0] / z + intr.cx
     v = intr.fy * pc[:, 1] / z + intr.cy
-    if intr.is_distorted:
+    distorted = intr.is_distorted
+    if distorted:
         pad += int(0.05 * max(intr.width, intr.height))
-    c0 = max(0, int(np.floor(u.min())) - pad)
-    c1 = min(intr.width, int(np.ceil(u.max())) + 1 + pad)
-    r0 = max(0, int(np.floor(v.min())) - pad)
-    r1 = min(intr.height, int(np.ceil(v.max())) + 1 + pad)
+    us = u.tolist()
+    vs = v.tolist()
+    c0 = max(0, math.floor(min(us)) - pad)
+    c1 = min(intr.width, math.ceil(max(us)) + 1 + pad)
+    r0 = max(0, math.floor(min(vs)) - pad)
+    r1 = min(intr.height, math.ceil(max(vs)) + 1 + pad)
     if c1 <= c0 or r1 <= r0:
         return None, None
-    return (r0, r1, c0, c1), (None if intr.is_distorted else (u, v))
+    return (r0, r1, c0, c1), (None if distorted else (u, v))
 
 
 def gather_evidence(
