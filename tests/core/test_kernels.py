@@ -621,3 +621,61 @@ def test_cluster_cells_groups_as_scipy_labels(monkeypatch):
             (c.index, c.voxels.tolist()) for c in want[0]
         ], trial
         assert got[1] == want[1], trial
+
+
+@pytest.mark.parametrize(
+    ("cam_h", "pitch", "roll", "distortion"),
+    [
+        (0.35, 8.0, 0.0, (0.0,) * 5),
+        (1.2, 25.0, 0.0, (0.0,) * 5),
+        (0.6, -5.0, 0.0, (0.0,) * 5),  # looking up: most rows above the band
+        (0.5, 10.0, 20.0, (0.0,) * 5),  # rolled: the horizon crosses the rows
+        (0.5, 10.0, 5.0, (0.12, -0.05, 0.001, -0.002, 0.01)),  # distorted rays
+    ],
+)
+def test_band_row_skip_keeps_every_band_pixel(cam_h, pitch, roll, distortion):
+    # The rows skipped by their rays' height bounds must hold no band pixel: the selection
+    # equals the one that scans every row.
+    from dataclasses import replace
+
+    from palletpose.config import DetectorConfig
+    from palletpose.core import band, floor, points
+    from palletpose.geometry import rot_z
+
+    rng = np.random.default_rng(15)
+    f = render_case(Case("epal", "short", 2.0, 0.1, 12.0, cam_h, pitch), noise="default")
+    df = f.to_depth_frame(mount=False)
+    intr = replace(df.intrinsics, distortion=distortion)
+    depth = df.depth.copy()
+    depth[rng.random(depth.shape) < 0.02] = rng.uniform(0.3, 6.0)  # speckle in every row
+    cfg = DetectorConfig()
+    prep = points.prepare_frame(replace(df, depth=depth, intrinsics=intr), cfg.points)
+    fl, noise = floor.estimate_floor(prep, cfg.floor)
+    R = rot_z(np.radians(roll))
+    fl = replace(fl, normal=R @ fl.normal)  # roll the level frame about the optical axis
+    lf = band.level_frame(fl, prep.forward)
+    b = points.ray_row_bounds(intr)
+    M, off = lf.columns, lf.offset
+    ax, bx, ay, by = b[:, 0] * M[0, 2], b[:, 1] * M[0, 2], b[:, 2] * M[1, 2], b[:, 3] * M[1, 2]
+    g_lo = np.minimum(ax, bx) + np.minimum(ay, by) + M[2, 2]
+    g_hi = np.maximum(ax, bx) + np.maximum(ay, by) + M[2, 2]
+    d0, d1 = cfg.points.depth_min_m, cfg.points.depth_max_m
+    h_lo = off + np.minimum(d0 * g_lo, d1 * g_lo)
+    h_hi = off + np.maximum(d0 * g_hi, d1 * g_hi)
+    lo, hi = (
+        min(cfg.band.reference_heights_m) + cfg.band.min_m,
+        max(cfg.band.reference_heights_m) + cfg.band.max_m,
+    )
+    n_skipped = int(((h_hi < lo - 1e-3) | (h_lo > hi + 1e-3)).sum())
+    got = band.band_points(prep, fl, noise, lf, cfg.points, cfg.band)
+    scan_all = replace(prep, rays=prep.rays.copy())  # rays of unknown origin: no row skipped
+    want = band.band_points(scan_all, fl, noise, lf, cfg.points, cfg.band)
+    for a, b in zip(
+        (got.level, got.rows, got.cols, got.reference),
+        (want.level, want.rows, want.cols, want.reference),
+        strict=True,
+    ):
+        assert np.array_equal(a, b)
+    assert len(want.level) > 0
+    if roll == 0.0:  # a level horizon leaves whole rows out of reach: the skip did skip
+        assert n_skipped > 0.1 * depth.shape[0]

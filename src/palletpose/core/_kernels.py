@@ -218,10 +218,12 @@ if HAVE_NUMBA:
 
     @njit
     def band_select(
-        depth, rays, stride, M, offset, dmin, dmax, hmin, hmax
+        depth, rays, row_bounds, stride, M, offset, dmin, dmax, hmin, hmax
     ):  # pragma: no cover - compiled
         """Strided pixels in range and in the height band: level coordinates (a, b, h),
-        range, row and column. ``M`` (3×3) holds the level axes as columns."""
+        range, row and column. ``M`` (3×3) holds the level axes as columns; ``row_bounds``
+        (H×4: the least and greatest x and y slope of each row's rays) skips the rows whose
+        pixels cannot reach the band at any depth in range (above the horizon, mostly)."""
         H, W = depth.shape
         cap = ((H + stride - 1) // stride) * ((W + stride - 1) // stride)
         level = np.empty((cap, 3), np.float32)
@@ -230,6 +232,18 @@ if HAVE_NUMBA:
         cols = np.empty(cap, np.int64)
         n = 0
         for r in range(0, H, stride):
+            # h = z (x_slope M02 + y_slope M12 + M22) + offset: its bounds over the row's
+            # slopes and the depth range, with a margin far above the rounding of h.
+            ax = row_bounds[r, 0] * M[0, 2]
+            bx = row_bounds[r, 1] * M[0, 2]
+            ay = row_bounds[r, 2] * M[1, 2]
+            by = row_bounds[r, 3] * M[1, 2]
+            g_lo = min(ax, bx) + min(ay, by) + M[2, 2]
+            g_hi = max(ax, bx) + max(ay, by) + M[2, 2]
+            h_lo = offset + min(dmin * g_lo, dmax * g_lo)
+            h_hi = offset + max(dmin * g_hi, dmax * g_hi)
+            if h_hi < hmin - 1e-3 or h_lo > hmax + 1e-3:
+                continue
             for c in range(0, W, stride):
                 z = depth[r, c]
                 if z < dmin or z > dmax:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from palletpose.config import BandConfig, ClusterConfig, PointsConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.floor import FloorNoise
-from palletpose.core.points import PreparedFrame
+from palletpose.core.points import PreparedFrame, ray_row_bounds, ray_table
 from palletpose.geometry import cross3
 from palletpose.types import FloorEstimate
 
@@ -104,9 +104,14 @@ def band_points(
     if frame.organized and _k.HAVE_NUMBA:
         assert frame.depth is not None and frame.rays is not None
         M = lf.columns
+        if frame.intrinsics is not None and frame.rays is ray_table(frame.intrinsics):
+            row_bounds = ray_row_bounds(frame.intrinsics)
+        else:  # rays of unknown origin: no row is skipped
+            row_bounds = np.tile([-1e30, 1e30, -1e30, 1e30], (frame.depth.shape[0], 1))
         level, rng, rows, cols = _k.band_select(
             frame.depth,
             frame.rays,
+            row_bounds,
             points_cfg.detect_stride,
             M,
             float(lf.offset),

@@ -93,6 +93,16 @@ def ray_table(intrinsics: CameraIntrinsics) -> F32:
     return table
 
 
+@lru_cache(maxsize=8)
+def ray_row_bounds(intrinsics: CameraIntrinsics) -> NDArray[np.float64]:
+    """H×4: the least and greatest x and y slope of each row of :func:`ray_table` (its
+    float32 values); cached per intrinsics. Bounds a row's reach (the band's row skip)."""
+    x, y = ray_table(intrinsics).astype(np.float64).transpose(2, 0, 1)
+    b = np.stack([x.min(axis=1), x.max(axis=1), y.min(axis=1), y.max(axis=1)], axis=1)
+    b.setflags(write=False)
+    return b
+
+
 def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig) -> tuple[F32, int]:
     if not isinstance(intrinsics, CameraIntrinsics):
         raise ValueError(f"intrinsics: expected CameraIntrinsics, got {type(intrinsics).__name__}")
