@@ -679,3 +679,48 @@ def test_band_row_skip_keeps_every_band_pixel(cam_h, pitch, roll, distortion):
     assert len(want.level) > 0
     if roll == 0.0:  # a level horizon leaves whole rows out of reach: the skip did skip
         assert n_skipped > 0.1 * depth.shape[0]
+
+
+def test_generic_runs_match_numpy(monkeypatch):
+    from palletpose.config import TemplateConfig
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(16)
+    cfg = TemplateConfig()
+    read = 0
+    for trial in range(300):
+        nrow, ncol = int(rng.integers(1, 14)), int(rng.integers(0, 160))
+        solid = rng.uniform(0, 2, (nrow, ncol)) * (rng.random((nrow, ncol)) < 0.7)
+        through = rng.uniform(0, 2, (nrow, ncol)) * (rng.random((nrow, ncol)) < 0.5)
+        cell = float(rng.choice([0.01, 0.015, 0.02]))
+        if trial % 2 == 0:  # block faces: columns, pockets between them, a deck above
+            ncol = int(rng.integers(60, 160))
+            nrow = int(np.ceil(0.16 / cell))
+            period = int(rng.integers(round(0.3 / cell), round(0.5 / cell)))
+            col = (np.arange(ncol) % period) < round(0.12 / cell)
+            pocket_top = round(0.1 / cell)
+            solid = np.where(col, 1.5, 0.05)[None, :] * np.ones((nrow, 1))
+            through = np.where(col, 0.0, 1.2)[None, :] * np.ones((nrow, 1))
+            solid[pocket_top:] = 1.5
+            through[pocket_top:] = 0.0
+            solid += rng.uniform(0, 0.2, solid.shape)
+        grid = Tm.EvidenceGrid(solid, through, -0.4, cell)
+        got = Tm.generic_template(grid, cfg)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = Tm.generic_template(grid, cfg)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        assert got == want, trial
+        read += len(got) > 0
+        c = cell
+        r0 = round(0.03 / c)
+        r1 = max(r0 + 1, round(0.055 / c))
+        v, a, b = K.generic_runs(
+            solid, through, r0, r1, max(1, round(0.03 / c)), int(0.025 / c), int(0.06 / c)
+        )
+        S, B = solid[r0:r1].sum(axis=0), through[r0:r1].sum(axis=0)
+        st = np.zeros(ncol, np.int8)
+        st[(S + B > 0.25) & (S >= B)] = 1
+        st[(S + B > 0.25) & (S < B)] = -1
+        st = Tm._clean_states(st, max(1, round(0.03 / c)), int(0.025 / c), int(0.06 / c))
+        assert list(zip(v.tolist(), a.tolist(), b.tolist(), strict=True)) == Tm._runs(st), trial
+    assert read >= 10  # faces were read off the block-face grids

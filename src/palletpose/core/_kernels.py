@@ -41,6 +41,7 @@ __all__ = [
     "floor_noise_about",
     "floor_ranges",
     "gather_crossings",
+    "generic_runs",
     "grid_integrals",
     "knn_mean_distances",
     "lateral_sse",
@@ -882,6 +883,42 @@ if HAVE_NUMBA:
                     for k in range(starts[r], starts[r + 1]):
                         st[k] = left
         return st
+
+    @njit
+    def generic_runs(solid, through, r0, r1, max_gap, max_rib, max_crack):  # pragma: no cover
+        """``template.generic_template``'s runs: each column's state from the rows [r0, r1)
+        (solid 1, through -1, unknown 0; the sums in numpy's row order), cleaned as
+        ``clean_states`` does, as runs (value, start, end)."""
+        ncol = solid.shape[1]
+        state = np.zeros(ncol, np.int8)
+        r1 = min(r1, solid.shape[0])
+        for c in range(ncol):
+            S = 0.0
+            B = 0.0
+            for r in range(r0, r1):
+                S += solid[r, c]
+                B += through[r, c]
+            if S + B > 0.25:
+                state[c] = 1 if S >= B else -1
+        st = clean_states(state, max_gap, max_rib, max_crack)
+        nr = 0
+        for k in range(ncol):
+            if k == 0 or st[k] != st[k - 1]:
+                nr += 1
+        vals = np.empty(nr, np.int64)
+        starts = np.empty(nr, np.int64)
+        ends = np.empty(nr, np.int64)
+        j = -1
+        for k in range(ncol):
+            if k == 0 or st[k] != st[k - 1]:
+                j += 1
+                vals[j] = st[k]
+                starts[j] = k
+                if j > 0:
+                    ends[j - 1] = k
+        if nr > 0:
+            ends[nr - 1] = ncol
+        return vals, starts, ends
 
     @njit
     def _add_box_sums(out, integ, r0, r1, c0, c1, v, nk):  # pragma: no cover - compiled

@@ -1085,19 +1085,19 @@ def generic_template(
     c = grid.cell
     r0 = round(0.03 / c)
     r1 = max(r0 + 1, round(0.055 / c))
-    S = grid.solid[r0:r1].sum(axis=0)
-    B = grid.through[r0:r1].sum(axis=0)
-    K = S + B
-    state = np.full(len(K), 0, dtype=np.int8)  # 0 unknown, 1 solid, -1 through
-    state[(K > 0.25) & (S >= B)] = 1
-    state[(K > 0.25) & (S < B)] = -1
-    state = _clean_states(
-        state,
-        max_gap=max(1, round(0.03 / c)),
-        max_rib=int(0.025 / c),
-        max_crack=int(0.06 / c),
-    )
-    runs = _runs(state)
+    max_gap, max_rib, max_crack = max(1, round(0.03 / c)), int(0.025 / c), int(0.06 / c)
+    if _k.HAVE_NUMBA and grid.solid.flags.c_contiguous and grid.through.flags.c_contiguous:
+        v, a, b = _k.generic_runs(grid.solid, grid.through, r0, r1, max_gap, max_rib, max_crack)
+        runs = list(zip(v.tolist(), a.tolist(), b.tolist(), strict=True))
+    else:
+        S = grid.solid[r0:r1].sum(axis=0)
+        B = grid.through[r0:r1].sum(axis=0)
+        K = S + B
+        state = np.full(len(K), 0, dtype=np.int8)  # 0 unknown, 1 solid, -1 through
+        state[(K > 0.25) & (S >= B)] = 1
+        state[(K > 0.25) & (S < B)] = -1
+        state = _clean_states(state, max_gap=max_gap, max_rib=max_rib, max_crack=max_crack)
+        runs = _runs(state)
     out: list[tuple[FaceTemplate, float]] = []
     i = 0
     while i < len(runs):
