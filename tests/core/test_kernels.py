@@ -724,3 +724,42 @@ def test_generic_runs_match_numpy(monkeypatch):
         st = Tm._clean_states(st, max(1, round(0.03 / c)), int(0.025 / c), int(0.06 / c))
         assert list(zip(v.tolist(), a.tolist(), b.tolist(), strict=True)) == Tm._runs(st), trial
     assert read >= 10  # faces were read off the block-face grids
+
+
+def test_face_planes_in_one_call_match_the_rounds():
+    # float32 voxels take the one-call path (numba's Generator draws numpy's stream);
+    # the same values in float64 take the round-by-round one: identical planes and notes,
+    # and the generators end in the same state.
+    from palletpose.config import FaceConfig
+    from palletpose.core.face_plane import fit_face_planes
+
+    rng = np.random.default_rng(17)
+    cfgs = [FaceConfig(), FaceConfig(max_planes=5, iterations=32), FaceConfig(max_angle_deg=10.0)]
+    noted = set()
+    for trial in range(120):
+        cfg = cfgs[trial % 3]
+        yaw = rng.uniform(-80, 80)
+        t = np.radians(yaw)
+        s = rng.uniform(-0.6, 0.6, 200)
+        face = np.column_stack([s * np.cos(t), 2.0 + s * np.sin(t)])
+        face += rng.normal(0, 0.004, face.shape)
+        side = np.column_stack([rng.uniform(0.7, 0.9, 60), rng.uniform(2.0, 3.0, 60)])
+        specks = rng.uniform([-1, 1], [1, 4], (20, 2))
+        short = np.column_stack([rng.uniform(0, 0.05, 30), np.full(30, 1.5)])
+        parts = [face, side, specks] if trial % 4 else [short, specks[:5]]
+        ab = np.concatenate(parts)[: rng.integers(2, 281)]
+        level = np.column_stack([ab, rng.uniform(0, 0.1, len(ab))]).astype(np.float32)
+        r = np.linalg.norm(level[:, :2], axis=1).astype(np.float32)
+        g1, g2 = np.random.default_rng(trial), np.random.default_rng(trial)
+        pa, na = fit_face_planes(level, r, np.zeros(2), cfg, g1)
+        pb, nb = fit_face_planes(
+            level.astype(np.float64), r.astype(np.float64), np.zeros(2), cfg, g2
+        )
+        assert na == nb, trial
+        noted.update(n[0] for n in na)
+        assert len(pa) == len(pb), trial
+        for a, b in zip(pa, pb, strict=True):
+            assert np.array_equal(a.normal, b.normal) and a.offset == b.offset, trial
+            assert np.array_equal(a.inliers, b.inliers) and a.view_angle_deg == b.view_angle_deg
+        assert g1.integers(0, 2**62) == g2.integers(0, 2**62), trial
+    assert len(noted) >= 3  # several of the stopping reasons were met

@@ -35,6 +35,7 @@ __all__ = [
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
+    "face_planes",
     "face_thresholds",
     "fine_profile",
     "floor_by_range",
@@ -1184,6 +1185,106 @@ if HAVE_NUMBA:
         cos_v = (n[0] * tx + n[1] * ty) / (np.sqrt(tx * tx + ty * ty) + 1e-12)
         ang = np.degrees(np.arccos(min(max(cos_v, -1.0), 1.0)))
         return 0, 0.0, n, off, mask, anchor, span, ang
+
+    @njit
+    def face_planes(
+        level,
+        rng,
+        generator,
+        inlier_m,
+        quad,
+        t_max,
+        max_planes,
+        iterations,
+        vp,
+        cos_gate,
+        min_len,
+        min_inliers,
+        min_span,
+        max_angle,
+    ):  # pragma: no cover - compiled
+        """``face_plane.fit_face_planes``' rounds in one call, drawing the pairs from
+        ``generator`` as the numpy path does (numba's Generator gives numpy's stream).
+        Returns (normals P×2, offsets, view angles, inliers flat, their bounds P + 1, note
+        kinds, note values): kinds 0 too few voxels, 1 pairs too short, 2 none within the
+        angle gate, 3 too few inliers, 4 normal outside the gate, 5 narrower than a face."""
+        N = level.shape[0]
+        ab_all = np.empty((N, 2))
+        thr_all = np.empty(N)
+        for v in range(N):
+            ab_all[v, 0] = level[v, 0]
+            ab_all[v, 1] = level[v, 1]
+            t = inlier_m + quad * np.float64(rng[v]) ** 2
+            thr_all[v] = min(max(t, inlier_m), t_max)
+        remaining = np.arange(N)
+        nrem = N
+        normals = np.empty((max_planes, 2))
+        offsets = np.empty(max_planes)
+        angles = np.empty(max_planes)
+        flat = np.empty(N, np.int64)
+        bounds = np.zeros(max_planes + 1, np.int64)
+        kinds = np.empty(max_planes + 1, np.int64)
+        values = np.empty(max_planes + 1)
+        n_planes = 0
+        n_notes = 0
+        for _ in range(max_planes):
+            if nrem < min_inliers:
+                if n_planes == 0:
+                    kinds[n_notes] = 0
+                    values[n_notes] = float(nrem)
+                    n_notes += 1
+                break
+            ab = np.empty((nrem, 2))
+            thr = np.empty(nrem)
+            for m in range(nrem):
+                ab[m, 0] = ab_all[remaining[m], 0]
+                ab[m, 1] = ab_all[remaining[m], 1]
+                thr[m] = thr_all[remaining[m]]
+            ii = generator.integers(0, nrem, iterations)
+            jj = generator.integers(0, nrem, iterations)
+            status, value, normal, offset, mask, _, span, ang = face_line_ransac(
+                ab, thr, ii, jj, vp, cos_gate, min_len, min_inliers
+            )
+            if status == 1 or status == 2 or (status == 3 and n_planes == 0):
+                kinds[n_notes] = status
+                values[n_notes] = value
+                n_notes += 1
+            if status != 0:
+                break
+            count = 0
+            for m in range(nrem):
+                count += mask[m]
+            if span >= min_span and ang <= max_angle and count >= min_inliers:
+                normals[n_planes, 0] = normal[0]
+                normals[n_planes, 1] = normal[1]
+                offsets[n_planes] = offset
+                angles[n_planes] = ang
+                b = bounds[n_planes]
+                for m in range(nrem):
+                    if mask[m]:
+                        flat[b] = remaining[m]
+                        b += 1
+                bounds[n_planes + 1] = b
+                n_planes += 1
+            elif n_planes == 0:
+                kinds[n_notes] = 4 if ang > max_angle else 5
+                values[n_notes] = ang if ang > max_angle else span
+                n_notes += 1
+            k = 0
+            for m in range(nrem):
+                if not mask[m]:
+                    remaining[k] = remaining[m]
+                    k += 1
+            nrem = k
+        return (
+            normals[:n_planes],
+            offsets[:n_planes],
+            angles[:n_planes],
+            flat[: bounds[n_planes]],
+            bounds[: n_planes + 1],
+            kinds[:n_notes],
+            values[:n_notes],
+        )
 
     @njit
     def face_thresholds(rng, missing, inlier_m, quad, t_max):  # pragma: no cover - compiled

@@ -85,6 +85,9 @@ def fit_face_planes(
     Returns the planes and the reasons (stage detail, value, threshold) why the search stopped
     early, for the diagnostics.
     """
+    min_len = min(0.1, 0.5 * min_span_m)
+    if _k.HAVE_NUMBA and level.dtype == np.float32 and np.asarray(rng).dtype == np.float32:
+        return _fit_compiled(level, rng, viewpoint_ab, config, generator, min_span_m, min_len)
     ab_all = np.asarray(level[:, :2], dtype=np.float64)
     thresh_all = face_threshold(rng, config)
     remaining = np.arange(len(ab_all))
@@ -105,7 +108,6 @@ def fit_face_planes(
         K = config.iterations
         # One draw for both ends of the pairs (the stream of two draws of K, in one call).
         i, j = generator.integers(0, n_pts, (2, K))
-        min_len = min(0.1, 0.5 * min_span_m)
         if _k.HAVE_NUMBA:
             status, value, normal, offset, mask, anchor, span, ang = _k.face_line_ransac(
                 np.ascontiguousarray(ab),
@@ -147,6 +149,60 @@ def fit_face_planes(
             else:
                 notes.append(("face plane narrower than a pallet face", span, min_span_m))
         remaining = remaining[~mask]
+    return planes, notes
+
+
+_NOTES = (
+    "too few voxels for a face",
+    "candidate too small for a face line",
+    "no face within the angle gate",
+    "face plane has too few inliers",
+    "face normal outside the angle gate",
+    "face plane narrower than a pallet face",
+)
+
+
+def _fit_compiled(
+    level: NDArray,
+    rng: NDArray,
+    viewpoint_ab: F64,
+    config: FaceConfig,
+    generator: np.random.Generator,
+    min_span_m: float,
+    min_len: float,
+) -> tuple[list[FacePlane], list[tuple[str, float, float]]]:
+    """:func:`fit_face_planes` with every round in one compiled call."""
+    normals, offsets, angles, flat, bounds, kinds, values = _k.face_planes(
+        np.ascontiguousarray(level),
+        np.ascontiguousarray(rng),
+        generator,
+        float(config.inlier_m),
+        float(config.inlier_quadratic),
+        float(config.inlier_max_m),
+        config.max_planes,
+        config.iterations,
+        np.asarray(viewpoint_ab, dtype=np.float64),
+        float(np.cos(np.radians(config.max_angle_deg))),
+        min_len,
+        config.min_inliers,
+        float(min_span_m),
+        float(config.max_angle_deg),
+    )
+    b = bounds.tolist()
+    planes = [
+        FacePlane(normals[k].copy(), float(offsets[k]), flat[b[k] : b[k + 1]], float(angles[k]))
+        for k in range(len(offsets))
+    ]
+    thresholds = (
+        config.min_inliers,
+        0.1,
+        config.max_angle_deg,
+        config.min_inliers,
+        config.max_angle_deg,
+        min_span_m,
+    )
+    pairs = zip(kinds.tolist(), values.tolist(), strict=True)
+    notes = [(_NOTES[k], float(v), thresholds[k]) for k, v in pairs]
     return planes, notes
 
 

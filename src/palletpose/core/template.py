@@ -62,8 +62,11 @@ class FaceFrame:
 
     def point(self, s: float, h: float) -> F64:
         """Level coordinates of face point (s, h above the reference)."""
-        ab = self.origin_ab + self.lateral * s
-        return np.array([ab[0], ab[1], self.reference + h])
+        # origin + lateral * s in Python floats: the same products and sums as numpy's.
+        n0, n1 = self.normal.tolist()
+        o0, o1 = self.origin_ab.tolist()
+        s = float(s)
+        return np.array([o0 + n1 * s, o1 + -n0 * s, self.reference + h])
 
 
 @dataclass
