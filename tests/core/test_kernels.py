@@ -763,3 +763,35 @@ def test_face_planes_in_one_call_match_the_rounds():
             assert np.array_equal(a.inliers, b.inliers) and a.view_angle_deg == b.view_angle_deg
         assert g1.integers(0, 2**62) == g2.integers(0, 2**62), trial
     assert len(noted) >= 3  # several of the stopping reasons were met
+
+
+def test_low_voxels_kept_match_numpy(monkeypatch):
+    from palletpose.config import OutlierConfig
+    from palletpose.core import outliers
+
+    rng = np.random.default_rng(18)
+    cfgs = [
+        OutlierConfig(),
+        OutlierConfig(neighbours=4, std_ratio=1.0),
+        OutlierConfig(enabled=False),
+    ]
+    dropped = 0
+    for trial in range(200):
+        n = int(rng.integers(1, 3000)) if trial % 4 else int(rng.integers(1, 14))
+        # A face of voxels, specks around it, some voxels high above the reference.
+        s = rng.uniform(-0.6, 0.6, n)
+        cent = np.column_stack([s, 2.0 + rng.normal(0, 0.01, n), rng.uniform(0, 0.25, n)])
+        out = rng.random(n) < 0.05
+        cent[out, :2] += rng.normal(0, 0.3, (int(out.sum()), 2))
+        cent = cent.astype(np.float32)
+        refs = rng.choice([0.0, 0.02], n).astype(np.float32)
+        if trial % 7 == 0:
+            cent[:, 2] = refs + np.float32(0.11)  # exactly at the height limit
+        cfg = cfgs[trial % 3]
+        got = outliers.low_voxels_kept(cent, refs, 0.11, cfg)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = outliers.low_voxels_kept(cent, refs, 0.11, cfg)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        assert np.array_equal(got, want), trial
+        dropped += int(((cent[:, 2] - refs) <= 0.11).sum() - got.sum())
+    assert dropped > 100  # outliers were dropped, not everything kept

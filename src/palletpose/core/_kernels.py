@@ -62,6 +62,7 @@ __all__ = [
     "refit_columns",
     "sanitize_depth",
     "score_templates",
+    "sor_keep_low",
     "template_scores",
     "voxel_keys",
     "voxel_reduce",
@@ -1560,6 +1561,113 @@ if HAVE_NUMBA:
             acc += b[i]
             i += 1
         return acc / k
+
+    @njit
+    def _numpy_leaf_sum(b, lo, n):  # pragma: no cover - compiled
+        """numpy's pairwise sum of ``b[lo:lo + n]`` for n <= 128: eight running sums."""
+        if n < 8:
+            res = 0.0
+            for i in range(lo, lo + n):
+                res += b[i]
+            return res
+        r0, r1, r2, r3 = b[lo], b[lo + 1], b[lo + 2], b[lo + 3]
+        r4, r5, r6, r7 = b[lo + 4], b[lo + 5], b[lo + 6], b[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += b[lo + i]
+            r1 += b[lo + i + 1]
+            r2 += b[lo + i + 2]
+            r3 += b[lo + i + 3]
+            r4 += b[lo + i + 4]
+            r5 += b[lo + i + 5]
+            r6 += b[lo + i + 6]
+            r7 += b[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += b[lo + i]
+            i += 1
+        return res
+
+    @njit
+    def _numpy_sum(b):  # pragma: no cover - compiled
+        """``np.sum(b)`` in numpy's pairwise order: blocks of up to 128 summed as above, and
+        above that the two halves (the first a multiple of 8) added. Without recursion (a
+        cached recursive kernel is not safe in numba): an explicit stack, in the same order."""
+        lo_s = np.empty(64, np.int64)
+        n_s = np.empty(64, np.int64)
+        state = np.empty(64, np.int64)
+        left = np.empty(64)
+        lo_s[0] = 0
+        n_s[0] = len(b)
+        state[0] = 0
+        top = 1
+        ret = 0.0
+        returned = False
+        while top > 0:
+            i = top - 1
+            if returned:
+                if state[i] == 1:  # the left half is in: the right one next
+                    left[i] = ret
+                    state[i] = 2
+                    h = n_s[i] // 2
+                    h -= h % 8
+                    lo_s[top] = lo_s[i] + h
+                    n_s[top] = n_s[i] - h
+                    state[top] = 0
+                    top += 1
+                    returned = False
+                else:
+                    ret = left[i] + ret
+                    top -= 1
+                continue
+            if n_s[i] <= 128:
+                ret = _numpy_leaf_sum(b, lo_s[i], n_s[i])
+                top -= 1
+                returned = True
+                continue
+            state[i] = 1
+            h = n_s[i] // 2
+            h -= h % 8
+            lo_s[top] = lo_s[i]
+            n_s[top] = h
+            state[top] = 0
+            top += 1
+        return ret
+
+    @njit
+    def sor_keep_low(cent, refs, max_h, k, std_ratio, enabled):  # pragma: no cover - compiled
+        """The voxels a candidate's face fit keeps: those at most ``max_h`` (float32) above
+        their reference, less the statistical outliers among them (``outliers.
+        statistical_outlier_mask``: k-NN mean distances, numpy's mean and std)."""
+        n = cent.shape[0]
+        keep = np.zeros(n, np.bool_)
+        idx = np.empty(n, np.int64)
+        m = 0
+        for v in range(n):
+            if cent[v, 2] - refs[v] <= max_h:
+                idx[m] = v
+                m += 1
+        if m == 0:
+            return keep
+        if not enabled or m <= k + 1:
+            for t in range(m):
+                keep[idx[t]] = True
+            return keep
+        pts = np.empty((m, 3))
+        for t in range(m):
+            for a in range(3):
+                pts[t, a] = cent[idx[t], a]
+        mean_d = knn_mean_distances(pts, k)
+        mu = _numpy_sum(mean_d) / m
+        sq = np.empty(m)
+        for t in range(m):
+            d = mean_d[t] - mu
+            sq[t] = d * d
+        lim = mu + std_ratio * np.sqrt(_numpy_sum(sq) / m)
+        for t in range(m):
+            keep[idx[t]] = mean_d[t] <= lim
+        return keep
 
     @njit
     def _keep_smallest(best2, k, d2):  # pragma: no cover - compiled

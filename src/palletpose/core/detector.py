@@ -36,7 +36,7 @@ from palletpose.core.floor import (
     estimate_floor,
     track_floor,
 )
-from palletpose.core.outliers import statistical_outlier_mask
+from palletpose.core.outliers import low_voxels_kept
 from palletpose.core.points import PreparedFrame, prepare_frame
 from palletpose.core.pose import column_mask, fit_lateral_offset, measure_outer_edges, refit_plane
 from palletpose.core.roi import FrameCache, gather_evidence
@@ -244,10 +244,7 @@ class PalletDetector:
             refs = vox.reference[cl.voxels]
             center = _Centre(lf, lambda cent=cent: cent.mean(axis=0))
             with timer.stage("outliers"):
-                low = (cent[:, 2] - refs) <= FACE_FIT_MAX_H
-                keep = np.zeros(len(cent), dtype=bool)
-                if low.sum() > 0:
-                    keep[low] = statistical_outlier_mask(cent[low], cfg.outliers)
+                keep = low_voxels_kept(cent, refs, FACE_FIT_MAX_H, cfg.outliers)
             with timer.stage("face_ransac"):
                 face_cent = cent[keep]
                 # Horizontal range of the kept voxels (np.linalg.norm's value, written out:
