@@ -13,6 +13,7 @@ reason when they fail.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -721,8 +722,9 @@ def _check_parts_compiled(
         float(config.min_pocket_open),
         float(config.min_column_solid),
     )
-    pocket_vals = [None if np.isnan(x) else float(x) for x in pv]
-    col_vals = [None if np.isnan(x) else float(x) for x in cv]
+    # NaN (not observed) is None; x != x tells NaN on the list's Python floats.
+    pocket_vals = [None if x != x else x for x in pv.tolist()]
+    col_vals = [None if x != x else x for x in cv.tolist()]
     return pocket_vals, col_vals, *_part_failure(int(kind), int(i), float(value), config)
 
 
@@ -921,7 +923,7 @@ def match_templates(
     cands: list[tuple[float, int, int, float, float]] = []  # (rank, template, offset, ag, cov)
     per_t: list[tuple[F64, F64]] = []
     # Templates may hang out of the grid (a pallet half out of view) by up to their width.
-    pad = max((int(np.ceil(t.width / grid.cell - 1e-9)) for t in templates), default=0)
+    pad = max((math.ceil(t.width / grid.cell - 1e-9) for t in templates), default=0)
     integrals = _grid_integrals(grid, nrow, pad)
     ncol = grid.solid.shape[1] + 2 * pad
     radius = max(2, round(0.05 / grid.cell))
@@ -946,9 +948,12 @@ def match_templates(
             nk = max(int(nks[u]), 0)
             ag, cov, rank = AG[u, :nk], COV[u, :nk], RANK[u, :nk]
             per_t.append((ag, cov))
-            for k in PEAKS[u].tolist():
-                if k >= 0:
-                    cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
+            peaks = [k for k in PEAKS[u].tolist() if k >= 0]
+            if peaks:
+                # Python floats of the peaks (an element of an array is a numpy scalar).
+                r_l, ag_l, cov_l = rank[peaks].tolist(), ag[peaks].tolist(), cov[peaks].tolist()
+                for k, r, a, cv in zip(peaks, r_l, ag_l, cov_l, strict=True):
+                    cands.append((r, ti, k, a, cv))
     else:
         seen: dict[int, tuple[F64, F64]] = {}
         for ti, kern in enumerate(kernels):
