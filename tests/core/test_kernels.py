@@ -795,3 +795,13 @@ def test_low_voxels_kept_match_numpy(monkeypatch):
         assert np.array_equal(got, want), trial
         dropped += int(((cent[:, 2] - refs) <= 0.11).sum() - got.sum())
     assert dropped > 100  # outliers were dropped, not everything kept
+
+
+def test_column_means_match_numpy():
+    rng = np.random.default_rng(19)
+    for trial in range(300):
+        n = int(rng.integers(1, 3000)) if trial % 10 else int(rng.integers(3000, 40000))
+        d = int(rng.integers(1, 4))
+        # Magnitudes far apart: the sums round, and the order of summation shows.
+        a = rng.normal(size=(n, d)) * 10.0 ** rng.uniform(-8, 3, (n, d))
+        assert np.array_equal(K.column_means(a), a.mean(axis=0)), trial

@@ -32,6 +32,7 @@ __all__ = [
     "check_parts",
     "clean_states",
     "cluster_cells",
+    "column_means",
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
@@ -1634,6 +1635,22 @@ if HAVE_NUMBA:
             state[top] = 0
             top += 1
         return ret
+
+    @njit
+    def column_means(a):  # pragma: no cover - compiled
+        """``a.mean(axis=0)`` of a C-contiguous N×D array: numpy sums each column row by row
+        (sequentially along axis 0 for D >= 2; one column is contiguous, and pairwise)."""
+        n, D = a.shape
+        out = np.zeros(D)
+        if D == 1:
+            out[0] = _numpy_sum(a[:, 0]) / n
+            return out
+        for i in range(n):
+            for d in range(D):
+                out[d] += a[i, d]
+        for d in range(D):
+            out[d] /= n
+        return out
 
     @njit
     def sor_keep_low(cent, refs, max_h, k, std_ratio, enabled):  # pragma: no cover - compiled

@@ -352,14 +352,16 @@ class PalletDetector:
         cfg = self.config
         tc = cfg.template
         lat = plane.lateral
-        c_ab = inlier_cent[:, :2].astype(np.float64).mean(axis=0)
+        ab64 = inlier_cent[:, :2].astype(np.float64)
+        c_ab = _k.column_means(ab64) if _k.HAVE_NUMBA else ab64.mean(axis=0)
         origin = c_ab - plane.normal * (plane.normal @ c_ab + plane.offset)
         face = FaceFrame(plane.normal.astype(np.float64), float(plane.offset), origin, ref)
-        s_vox = (inlier_cent[:, :2].astype(np.float64) - origin) @ lat
+        s_vox = (ab64 - origin) @ lat
+        s_min, s_max = float(s_vox.min()), float(s_vox.max())
         # Evidence a little beyond the face's voxels (for its outer edges); templates may
         # hang out of that range, where the cells count as unobserved.
-        s_lo = float(s_vox.min()) - 0.15
-        s_hi = float(s_vox.max()) + 0.15
+        s_lo = s_min - 0.15
+        s_hi = s_max + 0.15
         # Bound now: the face is polished below, and the centre is that of the RANSAC face.
         s_mid = _median(s_vox)
         center = _Centre(lf, lambda f=face: f.point(s_mid, 0.07))
@@ -394,7 +396,7 @@ class PalletDetector:
                 vp_level,
                 tc.ignore_below_m,
                 tc.solid_min_m / tc.solid_sigma,
-                (float(s_vox.min()) - 0.05, float(s_vox.max()) + 0.05),
+                (s_min - 0.05, s_max + 0.05),
                 t_med,
             )
             ev = ev.recross(vp_level, face)
