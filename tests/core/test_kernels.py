@@ -805,3 +805,41 @@ def test_column_means_match_numpy():
         # Magnitudes far apart: the sums round, and the order of summation shows.
         a = rng.normal(size=(n, d)) * 10.0 ** rng.uniform(-8, 3, (n, d))
         assert np.array_equal(K.column_means(a), a.mean(axis=0)), trial
+
+
+def test_outer_edges_match_numpy(monkeypatch):
+    # The step fits of detections on rendered faces (near, far, yawed; boxes beside), and
+    # the same evidence with its solid shares scrambled (steps that fail the checks).
+    from palletpose import PalletDetector
+    from palletpose.core import detector as D
+    from palletpose.core import pose
+
+    calls = []
+    real = pose.measure_outer_edges
+
+    def spy(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(D, "measure_outer_edges", spy)
+    det = PalletDetector()
+    for case in [
+        Case("epal", "short", 1.5, 0.0, 5.0, 0.5, 10.0),
+        Case("epal", "long", 3.0, -0.3, -18.0, 0.5, 6.0),
+        Case("gma", "long", 2.2, 0.2, 12.0, 0.6, 10.0),
+    ]:
+        det.detect(render_case(case, noise="default").to_depth_frame(mount=False))
+    assert len(calls) >= 2
+    rng = np.random.default_rng(20)
+    found = 0
+    for ev, solid, through, tmpl, s_c, tol in calls:
+        for trial in range(4):
+            sol = solid if trial == 0 else rng.permutation(solid)
+            thr = through if trial == 0 else rng.permutation(through)
+            got = pose.measure_outer_edges(ev, sol, thr, tmpl, s_c + 0.01 * trial, tol)
+            monkeypatch.setattr(K, "HAVE_NUMBA", False)
+            want = pose.measure_outer_edges(ev, sol, thr, tmpl, s_c + 0.01 * trial, tol)
+            monkeypatch.setattr(K, "HAVE_NUMBA", True)
+            assert got == want, trial
+            found += (got.left is not None) + (got.right is not None)
+    assert found >= 3  # edges were found, not only rejected

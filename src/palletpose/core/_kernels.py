@@ -53,6 +53,7 @@ __all__ = [
     "median",
     "median_at",
     "msac_costs",
+    "outer_edge",
     "part_integrals",
     "pixel_points",
     "polish_face",
@@ -400,6 +401,60 @@ if HAVE_NUMBA:
             S[int(k)] += np.float64(solid[i])
             B[int(k)] += np.float64(through[i])
         return S, B
+
+    @njit
+    def outer_edge(
+        s, h, solid, through, s_lo, nbin, h0, h1, fine_bin, inside_is_right
+    ):  # pragma: no cover - compiled
+        """One side of ``pose.measure_outer_edges``: the step fit of the fine profile
+        (numpy's cumulative sums, first minimum, pairwise sums of the masked bins); NaN
+        where no step is found."""
+        S, B = fine_profile(s, h, solid, through, s_lo, nbin, h0, h1, fine_bin)
+        n = S + B
+        p = np.zeros(nbin)
+        for k in range(nbin):
+            if n[k] > 0:
+                p[k] = S[k] / n[k]
+        if _numpy_sum(n) < 8 or nbin < 2:
+            return np.nan
+        a = np.zeros(nbin + 1)
+        b = np.zeros(nbin + 1)
+        for k in range(nbin):
+            a[k + 1] = a[k] + n[k] * (p[k] * p[k])
+            q = 1.0 - p[k]
+            b[k + 1] = b[k] + n[k] * (q * q)
+        best = 1
+        best_cost = np.inf
+        for k in range(1, nbin):
+            c = a[k] + (b[nbin] - b[k]) if inside_is_right else b[k] + (a[nbin] - a[k])
+            if c < best_cost:
+                best_cost = c
+                best = k
+        e = s_lo + best * fine_bin
+        n_o = np.empty(nbin)
+        np_o = np.empty(nbin)
+        n_i = np.empty(nbin)
+        np_i = np.empty(nbin)
+        ko = 0
+        ki = 0
+        for k in range(nbin):
+            c = s_lo + (k + 0.5) * fine_bin
+            outside = c < e if inside_is_right else c > e
+            if outside:
+                n_o[ko] = n[k]
+                np_o[ko] = n[k] * p[k]
+                ko += 1
+            else:
+                n_i[ki] = n[k]
+                np_i[ki] = n[k] * p[k]
+                ki += 1
+        no = _numpy_sum(n_o[:ko])
+        ni = _numpy_sum(n_i[:ki])
+        if no < 8 or ni < 8:
+            return np.nan
+        p_out = _numpy_sum(np_o[:ko]) / no
+        p_in = _numpy_sum(np_i[:ki]) / ni
+        return e if (p_out < 0.35 and p_in > 0.65) else np.nan
 
     @njit
     def gather_crossings(

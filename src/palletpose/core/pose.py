@@ -155,8 +155,8 @@ def _fine_profile(
         S = np.bincount(ki, weights=solid[ok], minlength=nbin)
         B = np.bincount(ki, weights=through[ok], minlength=nbin)
     n = S + B
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = np.where(n > 0, S / n, 0.0)
+    # Divided only where there are samples (no 0/0 to silence; the others stay 0).
+    p = np.divide(S, n, out=np.zeros_like(S), where=n > 0)
     return p, n
 
 
@@ -243,11 +243,18 @@ def measure_outer_edges(
     h0 = max(band_lo + 0.01, 0.03)
     h1 = max(h0 + 0.01, band_hi - 0.01)
     win = tol + 0.04
-    out = []
+    out: list[float | None] = []
+    compiled = _k.HAVE_NUMBA and ev.s.dtype == np.float32 and ev.h.dtype == np.float32
     for side in (-1, 1):
         e0 = s_center + side * tmpl.width / 2
         s_lo = e0 - win
         nbin = int(np.ceil(2 * win / FINE_BIN))
+        if compiled:
+            e = _k.outer_edge(
+                ev.s, ev.h, solid, through, float(s_lo), nbin, h0, h1, FINE_BIN, side < 0
+            )
+            out.append(None if np.isnan(e) else float(e))
+            continue
         p, n = _fine_profile(ev, solid, through, s_lo, nbin, h0, h1)
         centers = s_lo + (np.arange(nbin) + 0.5) * FINE_BIN
         inside_is_right = side < 0
