@@ -843,3 +843,35 @@ def test_outer_edges_match_numpy(monkeypatch):
             assert got == want, trial
             found += (got.left is not None) + (got.right is not None)
     assert found >= 3  # edges were found, not only rejected
+
+
+def test_face_shares_match_numpy(monkeypatch):
+    from palletpose.config import TemplateConfig
+    from palletpose.core import detector as D
+    from palletpose.core import template as Tm
+    from palletpose.core.detector import PalletDetector
+
+    rng = np.random.default_rng(21)
+    tc = TemplateConfig()
+    templates = PalletDetector().templates
+    judged = 0
+    for trial in range(200):
+        tmpl = templates[trial % len(templates)]
+        n = int(rng.integers(0, 6000))
+        s = rng.uniform(-0.8, 0.8, n).astype(np.float32)
+        h = rng.uniform(-0.02, 0.2, n).astype(np.float32)
+        d = rng.normal(0, 0.01, n).astype(np.float32)
+        d[rng.random(n) < 0.3] -= np.float32(0.3)  # seen through
+        s[rng.random(n) < 0.02] = np.nan  # rays that miss the plane
+        h[rng.random(n) < 0.02] = np.float32(tc.ignore_below_m)  # on a bound
+        missing = rng.random(n) < 0.05 if trial % 2 else None
+        ev = Tm.Evidence(s, h, d, np.ones(n, np.float32), np.zeros((n, 3), np.float32), missing)
+        s_c = float(rng.uniform(-0.05, 0.05))
+        band = float(rng.uniform(0.005, 0.02))
+        got = D.verify_face(ev, tmpl, s_c, band, tc)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = D.verify_face(ev, tmpl, s_c, band, tc)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        assert got == want, trial
+        judged += None not in got
+    assert judged > 100

@@ -37,6 +37,7 @@ __all__ = [
     "evidence_grid",
     "face_line_ransac",
     "face_planes",
+    "face_shares",
     "face_thresholds",
     "fine_profile",
     "floor_by_range",
@@ -455,6 +456,43 @@ if HAVE_NUMBA:
         p_out = _numpy_sum(np_o[:ko]) / no
         p_in = _numpy_sum(np_i[:ki]) / ni
         return e if (p_out < 0.35 and p_in > 0.65) else np.nan
+
+    @njit
+    def face_shares(
+        s, h, dist, missing, s_c, cols, h_top, band_hi, pockets, band
+    ):  # pragma: no cover - compiled
+        """``detector.verify_face``'s counts: (column samples, those on the plane, pocket
+        samples, those behind it or without a return). ``cols`` rows are (lo, hi, h_lo) and
+        ``pockets`` rows (s lo, s hi, h lo, h hi), bounds as numpy compares them with the
+        float32 samples (float32)."""
+        sc = np.float32(s_c)
+        nb = -band
+        n_col = 0
+        n_on = 0
+        n_pk = 0
+        n_behind = 0
+        for i in range(len(s)):
+            si = s[i] - sc
+            hi = h[i]
+            in_col = False
+            for k in range(cols.shape[0]):
+                if si >= cols[k, 0] and si <= cols[k, 1]:
+                    in_col = True
+                    break
+            if in_col and hi >= cols[0, 2] and hi <= h_top and not missing[i] and hi <= band_hi:
+                n_col += 1
+                n_on += abs(dist[i]) <= band
+            for k in range(pockets.shape[0]):
+                if (
+                    si >= pockets[k, 0]
+                    and si <= pockets[k, 1]
+                    and hi >= pockets[k, 2]
+                    and hi <= pockets[k, 3]
+                ):
+                    n_pk += 1
+                    n_behind += (dist[i] < nb) or missing[i]
+                    break
+        return n_col, n_on, n_pk, n_behind
 
     @njit
     def gather_crossings(

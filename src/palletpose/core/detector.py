@@ -713,6 +713,8 @@ def verify_face(
     """At the final pose: the share of column samples on the plane, and of pocket samples that
     end behind it (or have no return). None where too few samples to judge."""
     h_lo = tc.ignore_below_m
+    if _k.HAVE_NUMBA and ev.s.dtype == ev.h.dtype == ev.dist.dtype == np.float32:
+        return _face_shares_compiled(ev, tmpl, s_c, band, h_lo)
     measured = ~ev.missing if ev.missing is not None else np.ones(len(ev.s), bool)
     s = ev.s - np.float32(s_c)
     cols = column_mask(s, ev.h, tmpl, h_lo) & measured & (ev.h <= tmpl.pocket_band[1])
@@ -729,6 +731,42 @@ def verify_face(
         return support, None
     behind = (ev.dist[in_pocket] < -band) | ~measured[in_pocket]
     return support, float(np.mean(behind))
+
+
+def _face_shares_compiled(
+    ev, tmpl: FaceTemplate, s_c: float, band: float, h_lo: float
+) -> tuple[float | None, float | None]:
+    """:func:`verify_face` in one compiled pass; its bounds are those numpy compares the
+    float32 samples with (each Python float rounded to float32)."""
+    f32 = np.float32
+    cols = np.array(
+        [
+            (a + mg, b - mg, h_lo)
+            for a, b in tmpl.columns
+            for mg in (min(0.01, 0.25 * (b - a)),)  # column_mask's margin
+        ],
+        dtype=f32,
+    ).reshape(-1, 3)
+    pockets = []
+    for p in tmpl.pockets:
+        h0 = max(p.h0, h_lo)
+        dh, ds = 0.25 * (p.h1 - h0), 0.2 * (p.s1 - p.s0)
+        pockets.append((p.s0 + ds, p.s1 - ds, h0 + dh, p.h1 - dh))
+    missing = ev.missing if ev.missing is not None else np.zeros(len(ev.s), bool)
+    n_col, n_on, n_pk, n_behind = _k.face_shares(
+        ev.s,
+        ev.h,
+        ev.dist,
+        missing,
+        float(s_c),
+        cols,
+        f32(tmpl.height - 0.005),
+        f32(tmpl.pocket_band[1]),
+        np.array(pockets, dtype=f32).reshape(-1, 4),
+        f32(band),
+    )
+    support = n_on / n_col if n_col >= 20 else None
+    return support, (n_behind / n_pk if n_pk >= 20 else None)
 
 
 def _median(x: NDArray, idx: NDArray[np.intp] | None = None) -> float:
