@@ -40,6 +40,7 @@ from palletpose.core.outliers import low_voxels_kept
 from palletpose.core.points import PreparedFrame, prepare_frame
 from palletpose.core.pose import column_mask, fit_lateral_offset, measure_outer_edges, refit_plane
 from palletpose.core.roi import FrameCache, gather_evidence
+from palletpose.core.seeding import fresh_generator
 from palletpose.core.template import (
     FaceFrame,
     RailGap,
@@ -237,7 +238,7 @@ class PalletDetector:
         cache = FrameCache(prep, lf)
         vp_level = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
         detections: list[Detection] = []
-        rng = np.random.default_rng(cfg.face.seed)
+        rng = fresh_generator(cfg.face.seed, "face")
         vp_ab32 = vp_level[:2].astype(np.float32)
         for cl in clusters:
             cent = vox.centroid[cl.voxels]

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from palletpose.config import FloorConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.points import PreparedFrame
+from palletpose.core.seeding import fresh_generator
 from palletpose.geometry import cross3, signed_angle_about, stable_argsort
 from palletpose.types import FloorEstimate
 
@@ -357,7 +358,7 @@ def track_floor(
     ``min_inliers`` or when the plane moved more than ``track_max_step_deg`` or
     ``track_max_step_m`` (camera height) from ``prior``: the previous floor is then out of
     view or the refinement slid onto another surface."""
-    rng = np.random.default_rng(config.seed)
+    rng = fresh_generator(config.seed, "floor")
     pts = _sample_floor_points(frame, config, rng)
     if len(pts) < max(3, config.min_inliers):
         return TrackLost(f"only {len(pts)} floor samples (need {config.min_inliers})", True)
@@ -400,7 +401,7 @@ def noise_about_plane(
     and rms: the samples a fit would draw, inliers within the range-dependent threshold,
     tightened to the measured noise as the refinement does, the plane held fixed. No noise
     (zeros) when too little floor is in view."""
-    rng = np.random.default_rng(config.seed)
+    rng = fresh_generator(config.seed, "floor")
     pts = _sample_floor_points(frame, config, rng)
     if len(pts) < max(3, config.min_inliers):
         return FloorNoise(0.0, 0.0), 0, 0.0
@@ -440,7 +441,7 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
         return fl, noise
     if config.mode == "mount":
         raise ValueError("floor.mode is 'mount' but the frame has no T_base_camera/T_base_cloud")
-    rng = np.random.default_rng(config.seed)
+    rng = fresh_generator(config.seed, "floor")
     pts = _sample_floor_points(frame, config, rng)
     normal, offset, mask, noise = _fit_floor(pts, frame.up_prior, frame.viewpoint, config, rng)
     return _estimate(frame, normal, offset, "fitted", pts[mask]), noise
