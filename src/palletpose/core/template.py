@@ -944,15 +944,18 @@ def match_templates(
             radius,
             6,
         )
+        # The peaks' values of every kernel at once, as Python floats (-1: no peak).
+        at = np.maximum(PEAKS, 0)
+        peaks_l = PEAKS.tolist()
+        rank_l = np.take_along_axis(RANK, at, axis=1).tolist()
+        ag_l = np.take_along_axis(AG, at, axis=1).tolist()
+        cov_l = np.take_along_axis(COV, at, axis=1).tolist()
+        nks_l = nks.tolist()
         for ti, u in enumerate(packed.unique_of):
-            nk = max(int(nks[u]), 0)
-            ag, cov, rank = AG[u, :nk], COV[u, :nk], RANK[u, :nk]
-            per_t.append((ag, cov))
-            peaks = [k for k in PEAKS[u].tolist() if k >= 0]
-            if peaks:
-                # Python floats of the peaks (an element of an array is a numpy scalar).
-                r_l, ag_l, cov_l = rank[peaks].tolist(), ag[peaks].tolist(), cov[peaks].tolist()
-                for k, r, a, cv in zip(peaks, r_l, ag_l, cov_l, strict=True):
+            nk = max(int(nks_l[u]), 0)
+            per_t.append((AG[u, :nk], COV[u, :nk]))
+            for k, r, a, cv in zip(peaks_l[u], rank_l[u], ag_l[u], cov_l[u], strict=True):
+                if k >= 0:
                     cands.append((r, ti, k, a, cv))
     else:
         seen: dict[int, tuple[F64, F64]] = {}
