@@ -875,3 +875,28 @@ def test_face_shares_match_numpy(monkeypatch):
         assert got == want, trial
         judged += None not in got
     assert judged > 100
+
+
+def test_face_voxels_match_numpy(monkeypatch):
+    from palletpose.config import DetectorConfig
+    from palletpose.core import detector as D
+    from palletpose.core.band import VoxelSet
+    from palletpose.core.clustering import Cluster
+
+    rng = np.random.default_rng(22)
+    cfg = DetectorConfig()
+    for trial in range(100):
+        n = int(rng.integers(1, 2000))
+        cent = np.column_stack(
+            [rng.uniform(-1, 1, n), rng.uniform(1, 4, n), rng.uniform(0, 0.25, n)]
+        ).astype(np.float32)
+        refs = rng.choice([0.0, 0.01], n).astype(np.float32)
+        vox = VoxelSet(cent, np.ones(n, np.int64), np.arange(n), refs)
+        cl = Cluster(0, np.sort(rng.choice(n, int(rng.integers(1, n + 1)), replace=False)))
+        vp = rng.normal(0, 0.2, 2).astype(np.float32)
+        got = D._face_voxels(vox, cl, cfg, vp)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = D._face_voxels(vox, cl, cfg, vp)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        for a, b in zip(got, want, strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b), trial

@@ -39,6 +39,7 @@ __all__ = [
     "face_planes",
     "face_shares",
     "face_thresholds",
+    "face_voxels",
     "fine_profile",
     "floor_by_range",
     "floor_noise_about",
@@ -1778,6 +1779,42 @@ if HAVE_NUMBA:
         for t in range(m):
             keep[idx[t]] = mean_d[t] <= lim
         return keep
+
+    @njit
+    def face_voxels(
+        centroid, reference, voxels, max_h, k, std_ratio, enabled, vp_a, vp_b
+    ):  # pragma: no cover - compiled
+        """A candidate's voxels (centroids, references) and those its face fit keeps
+        (``sor_keep_low``): their indices, centroids and horizontal range from the viewpoint
+        (float32, as numpy computes it)."""
+        n = len(voxels)
+        cent = np.empty((n, 3), np.float32)
+        refs = np.empty(n, np.float32)
+        for m in range(n):
+            v = voxels[m]
+            cent[m, 0] = centroid[v, 0]
+            cent[m, 1] = centroid[v, 1]
+            cent[m, 2] = centroid[v, 2]
+            refs[m] = reference[v]
+        keep = sor_keep_low(cent, refs, max_h, k, std_ratio, enabled)
+        nk = 0
+        for m in range(n):
+            nk += keep[m]
+        idx = np.empty(nk, np.int64)
+        face = np.empty((nk, 3), np.float32)
+        rng = np.empty(nk, np.float32)
+        j = 0
+        for m in range(n):
+            if keep[m]:
+                idx[j] = m
+                face[j, 0] = cent[m, 0]
+                face[j, 1] = cent[m, 1]
+                face[j, 2] = cent[m, 2]
+                da = cent[m, 0] - vp_a
+                db = cent[m, 1] - vp_b
+                rng[j] = np.sqrt(da * da + db * db)
+                j += 1
+        return cent, refs, idx, face, rng
 
     @njit
     def _keep_smallest(best2, k, d2):  # pragma: no cover - compiled

@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 from palletpose.catalogue import FaceTemplate, PalletType, get_pallet_type, load_catalogue
 from palletpose.config import DetectorConfig
 from palletpose.core import _kernels as _k
-from palletpose.core.band import LevelFrame, band_points, level_frame, voxelize
-from palletpose.core.clustering import cluster_voxels
+from palletpose.core.band import LevelFrame, VoxelSet, band_points, level_frame, voxelize
+from palletpose.core.clustering import Cluster, cluster_voxels
 from palletpose.core.face_plane import (
     FACE_FIT_MAX_H,
     FacePlane,
@@ -241,21 +241,13 @@ class PalletDetector:
         rng = fresh_generator(cfg.face.seed, "face")
         vp_ab32 = vp_level[:2].astype(np.float32)
         for cl in clusters:
-            cent = vox.centroid[cl.voxels]
-            refs = vox.reference[cl.voxels]
-            center = _Centre(lf, lambda cent=cent: cent.mean(axis=0))
             with timer.stage("outliers"):
-                keep = low_voxels_kept(cent, refs, FACE_FIT_MAX_H, cfg.outliers)
+                cent, refs, idx_keep, face_cent, face_rng = _face_voxels(vox, cl, cfg, vp_ab32)
+            center = _Centre(lf, lambda cent=cent: cent.mean(axis=0))
             with timer.stage("face_ransac"):
-                face_cent = cent[keep]
-                # Horizontal range of the kept voxels (np.linalg.norm's value, written out:
-                # for the cluster's voxels only, not the whole band).
-                d_ab = face_cent[:, :2] - vp_ab32
-                face_rng = np.sqrt(d_ab[:, 0] * d_ab[:, 0] + d_ab[:, 1] * d_ab[:, 1])
                 planes, notes = fit_face_planes(face_cent, face_rng, vp_level[:2], cfg.face, rng)
             for reason, value, thr in notes:
                 rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center()))
-            idx_keep = np.flatnonzero(keep)
             in_cluster: list[Detection] = []
             for plane in planes:
                 members = idx_keep[plane.inliers]
@@ -732,6 +724,34 @@ def verify_face(
         return support, None
     behind = (ev.dist[in_pocket] < -band) | ~measured[in_pocket]
     return support, float(np.mean(behind))
+
+
+def _face_voxels(
+    vox: VoxelSet, cl: Cluster, cfg: DetectorConfig, vp_ab32: NDArray[np.float32]
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.intp], NDArray, NDArray]:
+    """A candidate's voxel centroids and references, and the voxels its face fit takes (low
+    in the band, no statistical outliers): their indices, centroids and horizontal range."""
+    if _k.HAVE_NUMBA and vox.centroid.dtype == vox.reference.dtype == np.float32:
+        return _k.face_voxels(
+            vox.centroid,
+            vox.reference,
+            cl.voxels,
+            np.float32(FACE_FIT_MAX_H),  # compared in float32, as numpy compares float32
+            cfg.outliers.neighbours,
+            float(cfg.outliers.std_ratio),
+            cfg.outliers.enabled,
+            vp_ab32[0],
+            vp_ab32[1],
+        )
+    cent = vox.centroid[cl.voxels]
+    refs = vox.reference[cl.voxels]
+    keep = low_voxels_kept(cent, refs, FACE_FIT_MAX_H, cfg.outliers)
+    face_cent = cent[keep]
+    # Horizontal range of the kept voxels (np.linalg.norm's value, written out: for the
+    # cluster's voxels only, not the whole band).
+    d_ab = face_cent[:, :2] - vp_ab32
+    face_rng = np.sqrt(d_ab[:, 0] * d_ab[:, 0] + d_ab[:, 1] * d_ab[:, 1])
+    return cent, refs, np.flatnonzero(keep), face_cent, face_rng
 
 
 def _face_shares_compiled(
