@@ -1060,7 +1060,8 @@ if HAVE_NUMBA:
     ):  # pragma: no cover - compiled
         """``template_scores`` and ``rank_peaks`` for every kernel of a packed table (rows
         ``starts[u]:starts[u + 1]``): offsets per kernel, and agreement, coverage, rank and
-        peaks as rows (rank -inf and peak -1 past a kernel's offsets)."""
+        peaks as rows (rank -inf and peak -1 past a kernel's offsets), and each peak's
+        (rank, agreement, coverage) (zeros for no peak)."""
         U = len(widths)
         nks = np.empty(U, np.int64)
         nmax = 0
@@ -1071,6 +1072,7 @@ if HAVE_NUMBA:
         COV = np.zeros((U, nmax))
         RANK = np.full((U, nmax), -np.inf)
         PEAKS = np.full((U, count), -1, np.int64)
+        PV = np.zeros((U, count, 3))
         for u in range(U):
             nk = nks[u]
             if nk <= 0:
@@ -1083,7 +1085,13 @@ if HAVE_NUMBA:
             COV[u, :nk] = cov
             RANK[u, :nk] = rank
             PEAKS[u] = peaks
-        return nks, AG, COV, RANK, PEAKS
+            for j in range(count):
+                k = peaks[j]
+                if k >= 0:
+                    PV[u, j, 0] = rank[k]
+                    PV[u, j, 1] = ag[k]
+                    PV[u, j, 2] = cov[k]
+        return nks, AG, COV, RANK, PEAKS, PV
 
     @njit
     def _line_fit(ab, w, toward):  # pragma: no cover - compiled

@@ -931,7 +931,7 @@ def match_templates(
     if _k.HAVE_NUMBA and packed is not None:
         # Every distinct kernel scored and ranked in one compiled call.
         I_a, I_k = integrals
-        nks, AG, COV, RANK, PEAKS = _k.score_templates(
+        nks, AG, COV, _rank, PEAKS, PV = _k.score_templates(
             I_a.integral,
             I_k.integral,
             packed.boxes,
@@ -944,17 +944,14 @@ def match_templates(
             radius,
             6,
         )
-        # The peaks' values of every kernel at once, as Python floats (-1: no peak).
-        at = np.maximum(PEAKS, 0)
+        # The peaks (-1: none) and their (rank, agreement, coverage) as Python values.
         peaks_l = PEAKS.tolist()
-        rank_l = np.take_along_axis(RANK, at, axis=1).tolist()
-        ag_l = np.take_along_axis(AG, at, axis=1).tolist()
-        cov_l = np.take_along_axis(COV, at, axis=1).tolist()
+        values_l = PV.tolist()
         nks_l = nks.tolist()
         for ti, u in enumerate(packed.unique_of):
-            nk = max(int(nks_l[u]), 0)
+            nk = max(nks_l[u], 0)
             per_t.append((AG[u, :nk], COV[u, :nk]))
-            for k, r, a, cv in zip(peaks_l[u], rank_l[u], ag_l[u], cov_l[u], strict=True):
+            for k, (r, a, cv) in zip(peaks_l[u], values_l[u], strict=True):
                 if k >= 0:
                     cands.append((r, ti, k, a, cv))
     else:
