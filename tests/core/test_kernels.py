@@ -805,6 +805,10 @@ def test_column_means_match_numpy():
         # Magnitudes far apart: the sums round, and the order of summation shows.
         a = rng.normal(size=(n, d)) * 10.0 ** rng.uniform(-8, 3, (n, d))
         assert np.array_equal(K.column_means(a), a.mean(axis=0)), trial
+        if d >= 2:
+            b = a.astype(np.float32)
+            m = b.mean(axis=0)
+            assert m.dtype == np.float32 and np.array_equal(K.column_means32(b), m), trial
 
 
 def test_outer_edges_match_numpy(monkeypatch):
@@ -900,3 +904,23 @@ def test_face_voxels_match_numpy(monkeypatch):
         monkeypatch.setattr(K, "HAVE_NUMBA", True)
         for a, b in zip(got, want, strict=True):
             assert a.dtype == b.dtype and np.array_equal(a, b), trial
+
+
+def test_face_voxel_span_matches_numpy():
+    from palletpose.core import detector as D
+
+    rng = np.random.default_rng(23)
+    for trial in range(300):
+        n = int(rng.integers(1, 400))
+        s = rng.uniform(-0.7, 0.7, n)
+        z = rng.uniform(0.0, 0.15, n).astype(np.float32)
+        cent = np.column_stack([rng.normal(size=(n, 2)), z]).astype(np.float32)
+        ref = float(rng.choice([0.0, 0.013]))
+        got = K.face_voxel_span(s, cent[:, 2], np.float32(ref), np.float32(0.03), np.float32(0.09))
+        want = (
+            float(s.min()),
+            float(s.max()),
+            float(np.median(s)),
+            D._widest_pocket_gap(s, cent[:, 2] - np.float32(ref)),
+        )
+        assert tuple(float(x) for x in got) == want, trial

@@ -33,12 +33,14 @@ __all__ = [
     "clean_states",
     "cluster_cells",
     "column_means",
+    "column_means32",
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
     "face_planes",
     "face_shares",
     "face_thresholds",
+    "face_voxel_span",
     "face_voxels",
     "fine_profile",
     "floor_by_range",
@@ -1755,6 +1757,19 @@ if HAVE_NUMBA:
         return out
 
     @njit
+    def column_means32(a):  # pragma: no cover - compiled
+        """``a.mean(axis=0)`` of a float32 N×D array (D >= 2): numpy's float32 sums along
+        axis 0, row by row, divided in float32."""
+        n, D = a.shape
+        out = np.zeros(D, np.float32)
+        for i in range(n):
+            for d in range(D):
+                out[d] += a[i, d]
+        for d in range(D):
+            out[d] = out[d] / np.float32(n)
+        return out
+
+    @njit
     def sor_keep_low(cent, refs, max_h, k, std_ratio, enabled):  # pragma: no cover - compiled
         """The voxels a candidate's face fit keeps: those at most ``max_h`` (float32) above
         their reference, less the statistical outliers among them (``outliers.
@@ -1954,6 +1969,19 @@ if HAVE_NUMBA:
             if d > best:
                 best = d
         return float(best)
+
+    @njit
+    def face_voxel_span(s_vox, z, ref, lo, hi):  # pragma: no cover - compiled
+        """A face's voxels along it: least, greatest and median lateral coordinate, and the
+        widest gap between them in the pocket band (``widest_band_gap`` of the heights
+        ``z - ref``, float32 as numpy computes them)."""
+        s_min = s_vox.min()
+        s_max = s_vox.max()
+        s_mid = _median_scratch(s_vox.copy())
+        h = np.empty(len(z), np.float32)
+        for i in range(len(z)):
+            h[i] = z[i] - ref
+        return s_min, s_max, s_mid, widest_band_gap(s_vox, h, lo, hi)
 
     @njit
     def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled

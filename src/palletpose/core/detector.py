@@ -243,7 +243,7 @@ class PalletDetector:
         for cl in clusters:
             with timer.stage("outliers"):
                 cent, refs, idx_keep, face_cent, face_rng = _face_voxels(vox, cl, cfg, vp_ab32)
-            center = _Centre(lf, lambda cent=cent: cent.mean(axis=0))
+            center = _Centre(lf, lambda cent=cent: _voxel_mean(cent))
             with timer.stage("face_ransac"):
                 planes, notes = fit_face_planes(face_cent, face_rng, vp_level[:2], cfg.face, rng)
             for reason, value, thr in notes:
@@ -350,15 +350,19 @@ class PalletDetector:
         origin = c_ab - plane.normal * (plane.normal @ c_ab + plane.offset)
         face = FaceFrame(plane.normal.astype(np.float64), float(plane.offset), origin, ref)
         s_vox = (ab64 - origin) @ lat
-        s_min, s_max = float(s_vox.min()), float(s_vox.max())
+        if _k.HAVE_NUMBA:
+            s_min, s_max, s_mid, gap = _k.face_voxel_span(
+                s_vox, inlier_cent[:, 2], np.float32(ref), np.float32(0.03), np.float32(0.09)
+            )
+        else:
+            s_min, s_max, s_mid = float(s_vox.min()), float(s_vox.max()), _median(s_vox)
+            gap = _widest_pocket_gap(s_vox, inlier_cent[:, 2] - np.float32(ref))
         # Evidence a little beyond the face's voxels (for its outer edges); templates may
         # hang out of that range, where the cells count as unobserved.
         s_lo = s_min - 0.15
         s_hi = s_max + 0.15
         # Bound now: the face is polished below, and the centre is that of the RANSAC face.
-        s_mid = _median(s_vox)
         center = _Centre(lf, lambda f=face: f.point(s_mid, 0.07))
-        gap = _widest_pocket_gap(s_vox, inlier_cent[:, 2] - np.float32(ref))
         if gap < _MIN_VOXEL_GAP_M:
             return [], [
                 Rejection(
@@ -752,6 +756,13 @@ def _face_voxels(
     d_ab = face_cent[:, :2] - vp_ab32
     face_rng = np.sqrt(d_ab[:, 0] * d_ab[:, 0] + d_ab[:, 1] * d_ab[:, 1])
     return cent, refs, np.flatnonzero(keep), face_cent, face_rng
+
+
+def _voxel_mean(cent: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``cent.mean(axis=0)`` (compiled where numba is: numpy's float32 order)."""
+    if _k.HAVE_NUMBA and cent.dtype == np.float32 and cent.ndim == 2 and cent.shape[1] >= 2:
+        return _k.column_means32(cent)
+    return cent.mean(axis=0)
 
 
 def _face_shares_compiled(
