@@ -70,6 +70,8 @@ __all__ = ["PalletDetector", "detect"]
 F64 = NDArray[np.float64]
 _GRID_H_MAX = 0.20  # m of face grid above the reference: every catalogue face plus margin
 _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue face
+# A refit that turns the face by more than this took another surface (polish, overlap).
+_COS_10_DEG = float(np.cos(np.radians(10.0)))
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
 _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
 _SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
@@ -898,7 +900,7 @@ def polish_plane(
             np.asarray(face.origin_ab, dtype=np.float64),
             float(face.reference),
             float(sigma_floor),
-            float(np.cos(np.radians(10.0))),
+            _COS_10_DEG,
         )
         if status == 0:
             return face, float(sigma)
@@ -928,7 +930,7 @@ def polish_plane(
     def refit(e, idx, w) -> FaceFrame | None:
         ab = e.level[idx, :2].astype(np.float64)
         n, off = fit_line_lsq(ab, vp_level[:2], w)
-        if n @ face.normal < np.cos(np.radians(10.0)):
+        if n @ face.normal < _COS_10_DEG:
             return None  # a different surface took over
         o = cur.origin_ab
         return FaceFrame(n, off, o - n * (n @ o + off), cur.reference)
@@ -965,7 +967,7 @@ def polish_plane(
     if len(front) >= 20:
         sigma_floor = max(sigma_floor, 0.5 * float(np.median(front)) / 0.6745)
     n, off, sigma = _em_face_line(
-        ab_all, n, off, sigma, W, sigma_floor, vp_level[:2], face.normal, np.cos(np.radians(10.0))
+        ab_all, n, off, sigma, W, sigma_floor, vp_level[:2], face.normal, _COS_10_DEG
     )
     o = cur.origin_ab
     return FaceFrame(n, off, o - n * (n @ o + off), cur.reference), sigma
@@ -1125,7 +1127,7 @@ def _suppress_overlapping(dets: list[Detection]) -> list[Detection]:
     for b in sorted(dets, key=quality, reverse=True):
         clash = False
         for a in keep:
-            if a.face_normal @ b.face_normal < np.cos(np.radians(10.0)):
+            if a.face_normal @ b.face_normal < _COS_10_DEG:
                 continue
             off = b.face_center - a.face_center
             if abs(off @ a.face_normal) > 0.1:
