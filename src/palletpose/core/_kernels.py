@@ -239,16 +239,20 @@ if HAVE_NUMBA:
         rng = np.empty(cap, np.float32)
         rows = np.empty(cap, np.int64)
         cols = np.empty(cap, np.int64)
+        # The level axes as locals (through M they would be loaded again after each store).
+        m00, m01, m02 = M[0, 0], M[0, 1], M[0, 2]
+        m10, m11, m12 = M[1, 0], M[1, 1], M[1, 2]
+        m20, m21, m22 = M[2, 0], M[2, 1], M[2, 2]
         n = 0
         for r in range(0, H, stride):
             # h = z (x_slope M02 + y_slope M12 + M22) + offset: its bounds over the row's
             # slopes and the depth range, with a margin far above the rounding of h.
-            ax = row_bounds[r, 0] * M[0, 2]
-            bx = row_bounds[r, 1] * M[0, 2]
-            ay = row_bounds[r, 2] * M[1, 2]
-            by = row_bounds[r, 3] * M[1, 2]
-            g_lo = min(ax, bx) + min(ay, by) + M[2, 2]
-            g_hi = max(ax, bx) + max(ay, by) + M[2, 2]
+            ax = row_bounds[r, 0] * m02
+            bx = row_bounds[r, 1] * m02
+            ay = row_bounds[r, 2] * m12
+            by = row_bounds[r, 3] * m12
+            g_lo = min(ax, bx) + min(ay, by) + m22
+            g_hi = max(ax, bx) + max(ay, by) + m22
             h_lo = offset + min(dmin * g_lo, dmax * g_lo)
             h_hi = offset + max(dmin * g_hi, dmax * g_hi)
             if h_hi < hmin - 1e-3 or h_lo > hmax + 1e-3:
@@ -259,11 +263,11 @@ if HAVE_NUMBA:
                     continue
                 x = rays[r, c, 0] * z
                 y = rays[r, c, 1] * z
-                h = x * M[0, 2] + y * M[1, 2] + z * M[2, 2] + offset
+                h = x * m02 + y * m12 + z * m22 + offset
                 if h < hmin or h > hmax:
                     continue
-                level[n, 0] = x * M[0, 0] + y * M[1, 0] + z * M[2, 0]
-                level[n, 1] = x * M[0, 1] + y * M[1, 1] + z * M[2, 1]
+                level[n, 0] = x * m00 + y * m10 + z * m20
+                level[n, 1] = x * m01 + y * m11 + z * m21
                 level[n, 2] = h
                 rng[n] = np.sqrt(x * x + y * y + z * z)
                 rows[n] = r
@@ -533,6 +537,15 @@ if HAVE_NUMBA:
         lv_out = np.empty((cap, 3), np.float32)
         miss = np.empty(cap, np.bool_)
         f_o = vp[0] * fn[0] + vp[1] * fn[1] + foff
+        # The constants as locals: read through the arrays, they would be loaded again after
+        # every store to the outputs (which the compiler cannot tell apart from them).
+        m00, m01, m02 = M[0, 0], M[0, 1], M[0, 2]
+        m10, m11, m12 = M[1, 0], M[1, 1], M[1, 2]
+        m20, m21, m22 = M[2, 0], M[2, 1], M[2, 2]
+        n0, n1 = fn[0], fn[1]
+        v0, v1, v2 = vp[0], vp[1], vp[2]
+        g0, g1 = origin[0], origin[1]
+        t0, t1 = lat[0], lat[1]
         n = 0
         for r in range(r0, r1, stride):
             # the first column of the stride lattice at or after the row's bound
@@ -544,18 +557,18 @@ if HAVE_NUMBA:
                     z = far
                 x = rays[r, c, 0] * z
                 y = rays[r, c, 1] * z
-                la = x * M[0, 0] + y * M[1, 0] + z * M[2, 0]
-                lb = x * M[0, 1] + y * M[1, 1] + z * M[2, 1]
-                lh = x * M[0, 2] + y * M[1, 2] + z * M[2, 2] + offset
-                f_q = la * fn[0] + lb * fn[1] + foff
+                la = x * m00 + y * m10 + z * m20
+                lb = x * m01 + y * m11 + z * m21
+                lh = x * m02 + y * m12 + z * m22 + offset
+                f_q = la * n0 + lb * n1 + foff
                 den = f_o - f_q
                 if den <= 1e-6:
                     continue
                 lam = f_o / den
-                ca = vp[0] + lam * (la - vp[0]) - origin[0]
-                cb = vp[1] + lam * (lb - vp[1]) - origin[1]
-                s = ca * lat[0] + cb * lat[1]
-                h = vp[2] + lam * (lh - vp[2]) - ref
+                ca = v0 + lam * (la - v0) - g0
+                cb = v1 + lam * (lb - v1) - g1
+                s = ca * t0 + cb * t1
+                h = v2 + lam * (lh - v2) - ref
                 if s < s_lo or s > s_hi or h < -0.02 or h > h_max:
                     continue
                 s_out[n] = s
@@ -660,16 +673,18 @@ if HAVE_NUMBA:
         mask = np.empty(N, np.bool_)
         res = np.empty(N)
         w = np.ones(N)
+        # Normals as locals: read through their arrays, each would be loaded again after
+        # every store to the outputs.
+        a0, a1, a2 = n0[0], n0[1], n0[2]
         for i in range(N):
-            mask[i] = (
-                abs(pts[i, 0] * n0[0] + pts[i, 1] * n0[1] + pts[i, 2] * n0[2] + off0) <= thresh[i]
-            )
+            mask[i] = abs(pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off0) <= thresh[i]
         c0 = 0.0
         c2 = 0.0
         for _ in range(3):
             n, off = _floor_lsq(pts, mask, w, up)
+            a0, a1, a2 = n[0], n[1], n[2]
             for i in range(N):
-                res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
+                res[i] = pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off
             c0, c2 = _floor_noise(res, rng, mask)
             cnt = 0
             for i in range(N):
@@ -682,8 +697,9 @@ if HAVE_NUMBA:
                 for i in range(N):
                     mask[i] = abs(res[i]) <= thresh[i]
         n, off = _floor_lsq(pts, mask, w, up)
+        a0, a1, a2 = n[0], n[1], n[2]
         for i in range(N):
-            res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
+            res[i] = pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off
         f0, f2 = _floor_noise(res, rng, mask)
         return n, off, mask, c0, c2, f0, f2
 
@@ -1545,6 +1561,8 @@ if HAVE_NUMBA:
         hist = np.zeros(nb, np.int64)
         M = 0
         nsel = 0
+        e_lo = edges[0]  # locals: through the array, loaded again after each store
+        e_hi = edges[nb]
         for i in range(N):
             if (
                 abs(dist[i]) <= W + 0.05
@@ -1566,7 +1584,7 @@ if HAVE_NUMBA:
                 if on:
                     nsel += 1
                     x = dist[i]
-                    if x >= edges[0] and x <= edges[nb]:
+                    if x >= e_lo and x <= e_hi:
                         bi = np.searchsorted(edges, x, side="right") - 1
                         if bi >= nb:
                             bi = nb - 1
@@ -1612,6 +1630,8 @@ if HAVE_NUMBA:
         front = np.empty(M)
         non = 0
         nf = 0
+        nx = n[0]
+        ny = n[1]
         for m in range(M):
             i = idx[m]
             if missing[i]:
@@ -1627,7 +1647,7 @@ if HAVE_NUMBA:
             if hm >= h_lo and hm <= h_max and sm >= s0 and sm <= s1:
                 ab_all[non, 0] = level[i, 0]
                 ab_all[non, 1] = level[i, 1]
-                d0 = ab_all[non, 0] * n[0] + ab_all[non, 1] * n[1] + off
+                d0 = ab_all[non, 0] * nx + ab_all[non, 1] * ny + off
                 if d0 > 0 and d0 <= W:
                     front[nf] = d0
                     nf += 1
