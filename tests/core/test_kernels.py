@@ -924,3 +924,19 @@ def test_face_voxel_span_matches_numpy():
             D._widest_pocket_gap(s, cent[:, 2] - np.float32(ref)),
         )
         assert tuple(float(x) for x in got) == want, trial
+
+
+def test_floor_refinement_without_inliers_gives_nan_not_an_error(monkeypatch):
+    # A tracked floor far from every sample: no inliers. The refit is undefined (NaN), which
+    # the tracker reports as a lost track; the compiled fit must not raise on it.
+    from palletpose.core import floor
+
+    rng = np.random.default_rng(24)
+    pts = np.column_stack([rng.uniform(-1, 1, 500), np.full(500, 1.2), rng.uniform(1, 4, 500)])
+    r = np.sort(np.linalg.norm(pts, axis=1))
+    pts = pts[np.argsort(np.linalg.norm(pts, axis=1))]
+    thr = np.full(500, 0.02)
+    n0, off0, up = np.array([0.0, -1.0, 0.0]), -5.0, np.array([0.0, -1.0, 0.0])
+    got = floor._refine_floor(pts, r, thr, n0, off0, up)
+    assert np.isnan(got[1]) and not got[2].any()
+    assert np.array_equal(K.column_means(np.empty((0, 2))), [np.nan] * 2, equal_nan=True)

@@ -597,9 +597,12 @@ if HAVE_NUMBA:
                 c0 += wi * pts[i, 0]
                 c1 += wi * pts[i, 1]
                 c2 += wi * pts[i, 2]
-        c0 /= sw
-        c1 /= sw
-        c2 /= sw
+        if sw == 0.0:  # no inliers: NaN, as the array division gave (no error)
+            c0 = c1 = c2 = np.nan
+        else:
+            c0 /= sw
+            c1 /= sw
+            c2 /= sw
         s00 = 0.0
         s01 = 0.0
         s02 = 0.0
@@ -1767,13 +1770,13 @@ if HAVE_NUMBA:
         n, D = a.shape
         out = np.zeros(D)
         if D == 1:
-            out[0] = _numpy_sum(a[:, 0]) / n
+            out[0] = _numpy_sum(a[:, 0]) / n if n else np.nan
             return out
         for i in range(n):
             for d in range(D):
                 out[d] += a[i, d]
         for d in range(D):
-            out[d] /= n
+            out[d] = out[d] / n if n else np.nan  # numpy's mean of nothing (no error)
         return out
 
     @njit
@@ -1786,7 +1789,7 @@ if HAVE_NUMBA:
             for d in range(D):
                 out[d] += a[i, d]
         for d in range(D):
-            out[d] = out[d] / np.float32(n)
+            out[d] = out[d] / np.float32(n) if n else np.float32(np.nan)
         return out
 
     @njit
