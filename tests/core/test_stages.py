@@ -390,3 +390,25 @@ def test_template_kernels_are_built_up_front_for_every_view_level():
         frame = render_case(case, noise="default", seed=3)
         assert det.detect(frame.to_depth_frame(mount=False)).detections
     assert len(Tm._KERNELS) == before
+
+
+def test_fine_profile_without_samples_in_its_window(monkeypatch):
+    # No sample in the window: numpy's empty bincounts are integer; the shares are 0.
+    from palletpose.core import _kernels as K
+    from palletpose.core import pose
+    from palletpose.core.template import Evidence
+
+    n = 50
+    ev = Evidence(
+        np.linspace(-0.3, 0.3, n, dtype=np.float32),
+        np.full(n, 0.05, np.float32),
+        np.zeros(n, np.float32),
+        np.ones(n, np.float32),
+        np.zeros((n, 3), np.float32),
+    )
+    solid = np.ones(n, np.float32)
+    through = np.zeros(n, np.float32)
+    for numba in (False, True) if K.HAVE_NUMBA else (False,):
+        monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+        p, cnt = pose._fine_profile(ev, solid, through, 1.0, 20, 0.03, 0.09)  # window s 1.0..1.04
+        assert p.dtype == np.float64 and not p.any() and not cnt.any()

@@ -156,7 +156,7 @@ def _fine_profile(
         B = np.bincount(ki, weights=through[ok], minlength=nbin)
     n = S + B
     # Divided only where there are samples (no 0/0 to silence; the others stay 0).
-    p = np.divide(S, n, out=np.zeros_like(S), where=n > 0)
+    p = np.divide(S, n, out=np.zeros(S.shape), where=n > 0)  # (empty bincounts are int)
     return p, n
 
 
