@@ -7,15 +7,20 @@ debugging). Kernels are compiled on first use and cached on disk by numba (``cac
 
 By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor
 ``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``,
-``refine_floor``, ``floor_noise_about``; band ``band_select``, ``band_keep``,
-``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; outliers ``knn_mean_distances``;
-face RANSAC ``face_line_ransac`` (``msac_costs``); evidence ``quad_row_bounds``,
-``gather_crossings``, ``face_thresholds``, ``polish_face`` (``em_face_line``),
-``ray_crossings``, ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template
-``grid_integrals``, ``score_templates`` (``template_scores``, ``rank_peaks``),
-``check_parts`` (``part_integrals``), ``clean_states``; pose ``refit_columns``,
-``lateral_sse``, ``fine_profile``; and ``median``, ``median_at`` (a quickselect with
-branch-free partitions, which every kernel's median uses).
+``refine_floor``, ``floor_noise_about``; band ``band_select`` (rows out of the band's reach
+skipped), ``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
+``cluster_cells``; outliers ``face_voxels`` (``sor_keep_low``, ``knn_mean_distances``); face
+RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``,
+``face_voxel_span``; evidence ``quad_row_bounds``, ``gather_crossings``, ``face_thresholds``,
+``polish_face`` (``em_face_line``), ``ray_crossings``, ``evidence_grid``, ``widest_opening``,
+``widest_band_gap``; template ``grid_integrals``, ``score_templates`` (``template_scores``,
+``rank_peaks``), ``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``; pose
+``refit_columns``, ``lateral_sse``, ``fine_profile``, ``outer_edge``, ``face_shares``; and
+``median``, ``median_at`` (a quickselect with branch-free partitions, from 256 values between
+two pivots of a sample, which every kernel's median uses) and ``column_means32`` (rejection
+centres). Sums that must match numpy's follow its order (pairwise along a contiguous axis,
+row by row along axis 0); numba raises on a scalar division by zero where numpy gives NaN,
+so such divisions are guarded.
 """
 
 from __future__ import annotations
