@@ -135,6 +135,18 @@ def test_template_scores_match_numpy(monkeypatch):
         assert np.allclose(a[0], direct)
 
 
+def _face_scene(rng, max_yaw_deg: float):
+    """Voxels (a, b) of a face line 2 m ahead at a random yaw, a second surface beside it,
+    and scattered specks."""
+    t = np.radians(rng.uniform(-max_yaw_deg, max_yaw_deg))
+    s = rng.uniform(-0.6, 0.6, 200)
+    face = np.column_stack([s * np.cos(t), 2.0 + s * np.sin(t)])
+    face += rng.normal(0, 0.004, face.shape)
+    side = np.column_stack([rng.uniform(0.7, 0.9, 60), rng.uniform(2.0, 3.0, 60)])
+    specks = rng.uniform([-1, 1], [1, 4], (20, 2))
+    return face, side, specks
+
+
 def test_face_line_ransac_matches_numpy(monkeypatch):
     from palletpose.config import FaceConfig
     from palletpose.core.face_plane import fit_face_planes
@@ -142,14 +154,7 @@ def test_face_line_ransac_matches_numpy(monkeypatch):
     rng = np.random.default_rng(2)
     cfg = FaceConfig()
     for trial in range(40):
-        # a face line 2 m ahead at a random yaw, a second surface, scattered specks
-        yaw = rng.uniform(-70, 70)
-        t = np.radians(yaw)
-        s = rng.uniform(-0.6, 0.6, 200)
-        face = np.column_stack([s * np.cos(t), 2.0 + s * np.sin(t)])
-        face += rng.normal(0, 0.004, face.shape)
-        side = np.column_stack([rng.uniform(0.7, 0.9, 60), rng.uniform(2.0, 3.0, 60)])
-        specks = rng.uniform([-1, 1], [1, 4], (20, 2))
+        face, side, specks = _face_scene(rng, 70.0)
         ab = np.concatenate([face, side, specks])[: rng.integers(5, 281)]
         level = np.column_stack([ab, np.zeros(len(ab))])
         r = np.linalg.norm(ab, axis=1)
@@ -738,13 +743,7 @@ def test_face_planes_in_one_call_match_the_rounds():
     noted = set()
     for trial in range(120):
         cfg = cfgs[trial % 3]
-        yaw = rng.uniform(-80, 80)
-        t = np.radians(yaw)
-        s = rng.uniform(-0.6, 0.6, 200)
-        face = np.column_stack([s * np.cos(t), 2.0 + s * np.sin(t)])
-        face += rng.normal(0, 0.004, face.shape)
-        side = np.column_stack([rng.uniform(0.7, 0.9, 60), rng.uniform(2.0, 3.0, 60)])
-        specks = rng.uniform([-1, 1], [1, 4], (20, 2))
+        face, side, specks = _face_scene(rng, 80.0)
         short = np.column_stack([rng.uniform(0, 0.05, 30), np.full(30, 1.5)])
         parts = [face, side, specks] if trial % 4 else [short, specks[:5]]
         ab = np.concatenate(parts)[: rng.integers(2, 281)]

@@ -1007,6 +1007,17 @@ if HAVE_NUMBA:
                         st[k] = left
         return st
 
+    @njit_inline
+    def _band_sums(S, B, r0, r1, c):  # pragma: no cover - compiled
+        """Sums of column ``c`` of ``S`` and ``B`` over rows [r0, r1), row by row (numpy's
+        order for ``sum(axis=0)`` of a row band)."""
+        s = 0.0
+        t = 0.0
+        for r in range(r0, r1):
+            s += S[r, c]
+            t += B[r, c]
+        return s, t
+
     @njit
     def generic_runs(solid, through, r0, r1, max_gap, max_rib, max_crack):  # pragma: no cover
         """``template.generic_template``'s runs: each column's state from the rows [r0, r1)
@@ -1016,11 +1027,7 @@ if HAVE_NUMBA:
         state = np.zeros(ncol, np.int8)
         r1 = min(r1, solid.shape[0])
         for c in range(ncol):
-            S = 0.0
-            B = 0.0
-            for r in range(r0, r1):
-                S += solid[r, c]
-                B += through[r, c]
+            S, B = _band_sums(solid, through, r0, r1, c)
             if S + B > 0.25:
                 state[c] = 1 if S >= B else -1
         st = clean_states(state, max_gap, max_rib, max_crack)
@@ -1670,30 +1677,8 @@ if HAVE_NUMBA:
 
     @njit
     def _pairwise_mean(b, k):  # pragma: no cover - compiled
-        """Mean of ``b[:k]`` summed in numpy's order (eight running sums from k = 8)."""
-        if k < 8:
-            acc = 0.0
-            for t in range(k):
-                acc += b[t]
-            return acc / k
-        r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
-        r4, r5, r6, r7 = b[4], b[5], b[6], b[7]
-        i = 8
-        while i < k - k % 8:
-            r0 += b[i]
-            r1 += b[i + 1]
-            r2 += b[i + 2]
-            r3 += b[i + 3]
-            r4 += b[i + 4]
-            r5 += b[i + 5]
-            r6 += b[i + 6]
-            r7 += b[i + 7]
-            i += 8
-        acc = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < k:
-            acc += b[i]
-            i += 1
-        return acc / k
+        """Mean of ``b[:k]`` (k <= 128) summed in numpy's order (``_numpy_leaf_sum``)."""
+        return _numpy_leaf_sum(b, 0, k) / k
 
     @njit
     def _numpy_leaf_sum(b, lo, n):  # pragma: no cover - compiled
@@ -1941,11 +1926,7 @@ if HAVE_NUMBA:
         for i in range(len(r0s)):
             a, b = r0s[i], min(r1s[i], nr)
             for c in range(nc):
-                s = 0.0
-                t = 0.0
-                for r in range(a, b):
-                    s += S[r, c]
-                    t += B[r, c]
+                s, t = _band_sums(S, B, a, b, c)
                 if t > s and t > 0.25:
                     col_open[c] = True
                 if s > t and s > 0.25:

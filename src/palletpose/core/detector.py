@@ -38,7 +38,13 @@ from palletpose.core.floor import (
 )
 from palletpose.core.outliers import low_voxels_kept
 from palletpose.core.points import PreparedFrame, prepare_frame
-from palletpose.core.pose import column_mask, fit_lateral_offset, measure_outer_edges, refit_plane
+from palletpose.core.pose import (
+    column_cores,
+    column_mask,
+    fit_lateral_offset,
+    measure_outer_edges,
+    refit_plane,
+)
 from palletpose.core.roi import FrameCache, gather_evidence
 from palletpose.core.seeding import fresh_generator
 from palletpose.core.template import (
@@ -719,12 +725,8 @@ def verify_face(
     cols = column_mask(s, ev.h, tmpl, h_lo) & measured & (ev.h <= tmpl.pocket_band[1])
     support = float(np.mean(np.abs(ev.dist[cols]) <= band)) if cols.sum() >= 20 else None
     in_pocket = np.zeros(len(s), bool)
-    for p in tmpl.pockets:
-        # The pocket's core: away from its sides (block faces seen at a yaw), its floor (surfaces
-        # behind smear in from below) and its top (the deck).
-        h0 = max(p.h0, h_lo)
-        dh, ds = 0.25 * (p.h1 - h0), 0.2 * (p.s1 - p.s0)
-        in_pocket |= (s >= p.s0 + ds) & (s <= p.s1 - ds) & (ev.h >= h0 + dh) & (ev.h <= p.h1 - dh)
+    for s0, s1, h0, h1 in _pocket_cores(tmpl, h_lo):
+        in_pocket |= (s >= s0) & (s <= s1) & (ev.h >= h0) & (ev.h <= h1)
     n = int(in_pocket.sum())
     if n < 20:
         return support, None
@@ -767,25 +769,25 @@ def _voxel_mean(cent: NDArray[np.float32]) -> NDArray[np.float32]:
     return cent.mean(axis=0)
 
 
+def _pocket_cores(tmpl: FaceTemplate, h_lo: float) -> list[tuple[float, float, float, float]]:
+    """Each pocket's core (s0, s1, h0, h1): away from its sides (block faces seen at a yaw), its
+    floor (surfaces behind smear in from below) and its top (the deck)."""
+    cores = []
+    for p in tmpl.pockets:
+        h0 = max(p.h0, h_lo)
+        dh, ds = 0.25 * (p.h1 - h0), 0.2 * (p.s1 - p.s0)
+        cores.append((p.s0 + ds, p.s1 - ds, h0 + dh, p.h1 - dh))
+    return cores
+
+
 def _face_shares_compiled(
     ev, tmpl: FaceTemplate, s_c: float, band: float, h_lo: float
 ) -> tuple[float | None, float | None]:
     """:func:`verify_face` in one compiled pass; its bounds are those numpy compares the
     float32 samples with (each Python float rounded to float32)."""
     f32 = np.float32
-    cols = np.array(
-        [
-            (a + mg, b - mg, h_lo)
-            for a, b in tmpl.columns
-            for mg in (min(0.01, 0.25 * (b - a)),)  # column_mask's margin
-        ],
-        dtype=f32,
-    ).reshape(-1, 3)
-    pockets = []
-    for p in tmpl.pockets:
-        h0 = max(p.h0, h_lo)
-        dh, ds = 0.25 * (p.h1 - h0), 0.2 * (p.s1 - p.s0)
-        pockets.append((p.s0 + ds, p.s1 - ds, h0 + dh, p.h1 - dh))
+    cols = np.array([(lo, hi, h_lo) for lo, hi in column_cores(tmpl)], dtype=f32).reshape(-1, 3)
+    pockets = _pocket_cores(tmpl, h_lo)
     missing = ev.missing if ev.missing is not None else np.zeros(len(ev.s), bool)
     n_col, n_on, n_pk, n_behind = _k.face_shares(
         ev.s,

@@ -72,6 +72,17 @@ def fit_line_lsq(ab: NDArray, toward: F64, weights: NDArray | None = None) -> tu
     return n, float(-(n[0] * ca + n[1] * cb))
 
 
+# The reasons a face search stops early, by the compiled search's note kind.
+_NOTES = (
+    "too few voxels for a face",
+    "candidate too small for a face line",
+    "no face within the angle gate",
+    "face plane has too few inliers",
+    "face normal outside the angle gate",
+    "face plane narrower than a pallet face",
+)
+
+
 def fit_face_planes(
     level: NDArray,
     rng: NDArray,
@@ -98,9 +109,7 @@ def fit_face_planes(
     for _ in range(config.max_planes):
         if len(remaining) < config.min_inliers:
             if not planes:
-                notes.append(
-                    ("too few voxels for a face", float(len(remaining)), config.min_inliers)
-                )
+                notes.append((_NOTES[0], float(len(remaining)), config.min_inliers))
             break
         ab = ab_all[remaining]
         thr = thresh_all[remaining]
@@ -127,14 +136,14 @@ def fit_face_planes(
             if status == 0:
                 span, ang = _span_and_view_angle(ab[mask], normal, anchor, viewpoint_ab)
         if status == 1:
-            notes.append(("candidate too small for a face line", float(value), 0.1))
+            notes.append((_NOTES[1], float(value), 0.1))
             break
         if status == 2:
-            notes.append(("no face within the angle gate", float(value), config.max_angle_deg))
+            notes.append((_NOTES[2], float(value), config.max_angle_deg))
             break
         if status == 3:
             if not planes:
-                notes.append(("face plane has too few inliers", float(value), config.min_inliers))
+                notes.append((_NOTES[3], float(value), config.min_inliers))
             break
         members = remaining[mask]
         if (
@@ -145,21 +154,11 @@ def fit_face_planes(
             planes.append(FacePlane(normal, offset, members, ang))
         elif not planes:
             if ang > config.max_angle_deg:
-                notes.append(("face normal outside the angle gate", ang, config.max_angle_deg))
+                notes.append((_NOTES[4], ang, config.max_angle_deg))
             else:
-                notes.append(("face plane narrower than a pallet face", span, min_span_m))
+                notes.append((_NOTES[5], span, min_span_m))
         remaining = remaining[~mask]
     return planes, notes
-
-
-_NOTES = (
-    "too few voxels for a face",
-    "candidate too small for a face line",
-    "no face within the angle gate",
-    "face plane has too few inliers",
-    "face normal outside the angle gate",
-    "face plane narrower than a pallet face",
-)
 
 
 def _fit_compiled(

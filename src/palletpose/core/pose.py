@@ -24,6 +24,8 @@ from palletpose.core.template import Evidence, FaceFrame
 __all__ = [
     "EdgeFit",
     "PlaneRefit",
+    "column_cores",
+    "column_mask",
     "fit_lateral_offset",
     "measure_outer_edges",
     "refit_plane",
@@ -41,13 +43,17 @@ class PlaneRefit:
     yaw_change_deg: float
 
 
+def column_cores(tmpl: FaceTemplate, margin: float = 0.01) -> list[tuple[float, float]]:
+    """The template's columns less a margin each side (at most a quarter of the column)."""
+    return [(a + mg, b - mg) for a, b in tmpl.columns for mg in (min(margin, 0.25 * (b - a)),)]
+
+
 def column_mask(
     s_rel: NDArray, h: NDArray, tmpl: FaceTemplate, h_lo: float, margin: float = 0.01
 ) -> NDArray[np.bool_]:
     m = np.zeros(len(s_rel), dtype=bool)
-    for a, b in tmpl.columns:
-        mg = min(margin, 0.25 * (b - a))
-        m |= (s_rel >= a + mg) & (s_rel <= b - mg)
+    for lo, hi in column_cores(tmpl, margin):
+        m |= (s_rel >= lo) & (s_rel <= hi)
     return m & (h >= h_lo) & (h <= tmpl.height - 0.005)
 
 
@@ -71,14 +77,7 @@ def refit_plane(
     sel = None
     sigma = float("nan")
     if _k.HAVE_NUMBA and len(ev.s) and ev.level.flags.c_contiguous:
-        margin = 0.01
-        cols = np.array(
-            [
-                (a + min(margin, 0.25 * (b - a)), b - min(margin, 0.25 * (b - a)))
-                for a, b in tmpl.columns
-            ],
-            dtype=np.float64,
-        ).reshape(-1, 2)
+        cols = np.array(column_cores(tmpl), dtype=np.float64).reshape(-1, 2)
         ok, n, off, o, sigma, count = _k.refit_columns(
             ev.level,
             ev.s,
