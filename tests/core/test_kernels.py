@@ -246,6 +246,8 @@ def test_voxelize_matches_numpy(monkeypatch):
 
 
 def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatch):
+    from dataclasses import replace
+
     from palletpose.config import PointsConfig
     from palletpose.core.band import level_frame
     from palletpose.core.floor import floor_from_mount
@@ -257,6 +259,9 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
     prep = prepare_frame(df, PointsConfig())
     lf = level_frame(floor_from_mount(prep.T_base_input), prep.forward)
     cache = FrameCache(prep, lf)
+    assert prep.slopes()[0].shape[0] == 1  # the simulated camera is undistorted: separable
+    whole = FrameCache(replace(prep, rays=prep.rays.copy()), lf)
+    assert whole.frame.slopes()[0].shape == prep.depth.shape
     vp = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
     rng = np.random.default_rng(15)
     full = K.quad_row_bounds
@@ -282,7 +287,12 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
                 )
             got.append(gather_evidence(cache, face, vp, s_lo, s_hi, 0.2, stride))
             monkeypatch.setattr(K, "quad_row_bounds", full)
-        a, b = got
+        # The whole table (rays of unknown origin: H×W slopes) gives the same samples as
+        # the separable slopes of the frame's own intrinsics.
+        got.append(gather_evidence(whole, face, vp, s_lo, s_hi, 0.2, stride))
+        a, b, c = got
+        for x, y in zip((a.s, a.level, a.missing), (c.s, c.level, c.missing), strict=True):
+            assert np.array_equal(x, y), trial
         assert len(a.s) == len(b.s), trial
         sizes.append(len(a.s))
         for x, y in zip(

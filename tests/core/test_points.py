@@ -7,7 +7,7 @@ import pytest
 
 from palletpose import CameraIntrinsics, DepthFrame, PalletDetector, PointCloudFrame
 from palletpose.config import PointsConfig
-from palletpose.core.points import prepare_frame, ray_table, undistort_normalized
+from palletpose.core.points import prepare_frame, ray_slopes, ray_table, undistort_normalized
 
 INTR = CameraIntrinsics(64, 48, 50.0, 52.0, 31.5, 23.5)
 
@@ -17,6 +17,26 @@ def test_ray_table_is_the_pinhole_inverse():
     v, u = 10, 40
     assert rays[v, u, 0] == pytest.approx((u - 31.5) / 50.0)
     assert rays[v, u, 1] == pytest.approx((v - 23.5) / 52.0)
+
+
+@pytest.mark.parametrize("distortion", [(0.0,) * 5, (0.12, -0.05, 0.001, -0.002, 0.01)])
+def test_ray_slopes_hold_the_table_values(distortion):
+    # Undistorted, one row of x slopes and one column of y slopes hold every pixel's value
+    # (bit for bit: the compiled passes read them instead of the table); distorted, the
+    # slopes vary along both axes and are kept whole.
+    from dataclasses import replace
+
+    intr = replace(INTR, distortion=distortion)
+    table = ray_table(intr)
+    rx, ry = ray_slopes(intr)
+    assert rx.dtype == ry.dtype == np.float32
+    if intr.is_distorted:
+        assert rx.shape == ry.shape == (48, 64)
+    else:
+        assert rx.shape == (1, 64) and ry.shape == (48, 1)
+    assert np.array_equal(np.broadcast_to(rx, (48, 64)), table[..., 0])
+    assert np.array_equal(np.broadcast_to(ry, (48, 64)), table[..., 1])
+    assert ray_slopes(intr)[0] is rx  # cached per intrinsics
 
 
 def test_undistortion_inverts_plumb_bob():

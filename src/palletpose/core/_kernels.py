@@ -232,13 +232,16 @@ if HAVE_NUMBA:
 
     @njit
     def band_select(
-        depth, rays, row_bounds, stride, M, offset, dmin, dmax, hmin, hmax
+        depth, rx, ry, row_bounds, stride, M, offset, dmin, dmax, hmin, hmax
     ):  # pragma: no cover - compiled
         """Strided pixels in range and in the height band: level coordinates (a, b, h),
-        range, row and column. ``M`` (3×3) holds the level axes as columns; ``row_bounds``
+        range, row and column. ``rx``, ``ry``: the rays' slopes (``points.ray_slopes``: 1×W
+        and H×1 when separable). ``M`` (3×3) holds the level axes as columns; ``row_bounds``
         (H×4: the least and greatest x and y slope of each row's rays) skips the rows whose
         pixels cannot reach the band at any depth in range (above the horizon, mostly)."""
         H, W = depth.shape
+        sx = rx.shape[0] > 1  # rx holds one row of slopes, or one per image row
+        sy = 1 if ry.shape[1] > 1 else 0
         cap = ((H + stride - 1) // stride) * ((W + stride - 1) // stride)
         level = np.empty((cap, 3), np.float32)
         rng = np.empty(cap, np.float32)
@@ -262,12 +265,13 @@ if HAVE_NUMBA:
             h_hi = offset + max(dmin * g_hi, dmax * g_hi)
             if h_hi < hmin - 1e-3 or h_lo > hmax + 1e-3:
                 continue
+            xr = r if sx else 0
             for c in range(0, W, stride):
                 z = depth[r, c]
                 if z < dmin or z > dmax:
                     continue
-                x = rays[r, c, 0] * z
-                y = rays[r, c, 1] * z
+                x = rx[xr, c] * z
+                y = ry[r, c * sy] * z
                 h = x * m02 + y * m12 + z * m22 + offset
                 if h < hmin or h > hmax:
                     continue
@@ -509,7 +513,8 @@ if HAVE_NUMBA:
     @njit
     def gather_crossings(
         depth,
-        rays,
+        rx,
+        ry,
         r0,
         r1,
         c0,
@@ -533,7 +538,10 @@ if HAVE_NUMBA:
         """ROI pixels (every ``stride``-th row and column) whose rays cross the face plane
         within [s_lo, s_hi] × [-0.02, h_max]: crossing (s, h), signed distance, range, level
         coordinates, and no-return flag. Row r is scanned over columns
-        [row_lo[r - r0], row_hi[r - r0]) only (bounds that hold every such pixel)."""
+        [row_lo[r - r0], row_hi[r - r0]) only (bounds that hold every such pixel). Slopes as
+        ``band_select`` takes them."""
+        sx = rx.shape[0] > 1
+        sy = 1 if ry.shape[1] > 1 else 0
         cap = ((r1 - r0 + stride - 1) // stride) * ((c1 - c0 + stride - 1) // stride)
         s_out = np.empty(cap, np.float32)
         h_out = np.empty(cap, np.float32)
@@ -555,13 +563,14 @@ if HAVE_NUMBA:
         for r in range(r0, r1, stride):
             # the first column of the stride lattice at or after the row's bound
             lo = c0 + ((max(row_lo[r - r0], c0) - c0 + stride - 1) // stride) * stride
+            xr = r if sx else 0
             for c in range(lo, min(row_hi[r - r0], c1), stride):
                 z = depth[r, c]
                 missing = z <= 0
                 if missing:
                     z = far
-                x = rays[r, c, 0] * z
-                y = rays[r, c, 1] * z
+                x = rx[xr, c] * z
+                y = ry[r, c * sy] * z
                 la = x * m00 + y * m10 + z * m20
                 lb = x * m01 + y * m11 + z * m21
                 lh = x * m02 + y * m12 + z * m22 + offset
@@ -2010,13 +2019,18 @@ if HAVE_NUMBA:
         return rr[:n], cc[:n]
 
     @njit
-    def pixel_points(depth, rays, rr, cc):  # pragma: no cover - compiled
-        """``PreparedFrame.points_at(rr, cc)`` (float32 products) as float64."""
+    def pixel_points(depth, rx, ry, rr, cc):  # pragma: no cover - compiled
+        """``PreparedFrame.points_at(rr, cc)`` (float32 products) as float64; slopes as
+        ``band_select`` takes them."""
+        sx = 1 if rx.shape[0] > 1 else 0
+        sy = 1 if ry.shape[1] > 1 else 0
         out = np.empty((len(rr), 3))
         for i in range(len(rr)):
-            z = depth[rr[i], cc[i]]
-            out[i, 0] = rays[rr[i], cc[i], 0] * z
-            out[i, 1] = rays[rr[i], cc[i], 1] * z
+            r = rr[i]
+            c = cc[i]
+            z = depth[r, c]
+            out[i, 0] = rx[r * sx, c] * z
+            out[i, 1] = ry[r, c * sy] * z
             out[i, 2] = z
         return out
 

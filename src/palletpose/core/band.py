@@ -110,7 +110,7 @@ def band_points(
             row_bounds = np.tile([-1e30, 1e30, -1e30, 1e30], (frame.depth.shape[0], 1))
         level, rng, rows, cols = _k.band_select(
             frame.depth,
-            frame.rays,
+            *frame.slopes(),
             row_bounds,
             points_cfg.detect_stride,
             M,

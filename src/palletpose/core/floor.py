@@ -156,7 +156,7 @@ def _sample_floor_points(
             rr, cc = rr[pick], cc[pick]
         if _k.HAVE_NUMBA:
             assert frame.rays is not None
-            return _k.pixel_points(frame.depth, frame.rays, rr, cc)
+            return _k.pixel_points(frame.depth, *frame.slopes(), rr, cc)
         return frame.points_at(rr, cc).astype(np.float64)
     assert frame.points is not None
     pts = frame.points

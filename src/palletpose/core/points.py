@@ -22,6 +22,7 @@ from palletpose.types import CameraIntrinsics, DepthFrame, PointCloudFrame
 __all__ = [
     "PreparedFrame",
     "prepare_frame",
+    "ray_slopes",
     "ray_table",
     "undistort_normalized",
 ]
@@ -55,6 +56,14 @@ class PreparedFrame:
         z = self.depth[rows, cols]
         r = self.rays[rows, cols]
         return np.stack([r[:, 0] * z, r[:, 1] * z, z], axis=1)
+
+    def slopes(self) -> tuple[F32, F32]:
+        """The rays' x and y slopes as the compiled passes index them, ``rx[r or 0, c]`` and
+        ``ry[r, c or 0]``: see :func:`ray_slopes` (cached for the intrinsics' own table)."""
+        assert self.rays is not None
+        if self.intrinsics is not None and self.rays is ray_table(self.intrinsics):
+            return ray_slopes(self.intrinsics)
+        return _split_slopes(self.rays)
 
 
 def undistort_normalized(
@@ -91,6 +100,27 @@ def ray_table(intrinsics: CameraIntrinsics) -> F32:
     table = np.stack([x, y], axis=-1).astype(np.float32)
     table.setflags(write=False)
     return table
+
+
+@lru_cache(maxsize=8)
+def ray_slopes(intrinsics: CameraIntrinsics) -> tuple[F32, F32]:
+    """:func:`ray_table`'s x and y slopes as (rx, ry); cached per intrinsics. Without
+    distortion a pixel's x slope depends on its column only and its y slope on its row
+    only: rx is then 1×W and ry H×1 (the same float32 values), and a pass over the image
+    reads a row of slopes instead of the 8-byte-a-pixel table (7.4 MB at 1280×720, most of
+    a pass's memory traffic besides the depth). With distortion both are H×W."""
+    table = ray_table(intrinsics)
+    if intrinsics.is_distorted:
+        return _split_slopes(table)
+    rx = np.ascontiguousarray(table[:1, :, 0])
+    ry = np.ascontiguousarray(table[:, :1, 1])
+    rx.setflags(write=False)
+    ry.setflags(write=False)
+    return rx, ry
+
+
+def _split_slopes(table: F32) -> tuple[F32, F32]:
+    return np.ascontiguousarray(table[..., 0]), np.ascontiguousarray(table[..., 1])
 
 
 @lru_cache(maxsize=8)

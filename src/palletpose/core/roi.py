@@ -104,9 +104,11 @@ def gather_evidence(
                 row_lo = np.full(r1 - r0, c0, np.int64)
                 row_hi = np.full(r1 - r0, c1, np.int64)
             M = lf.columns
+            rx, ry = frame.slopes()
             s, h, d, g, lv, miss = _k.gather_crossings(
                 frame.depth,
-                frame.rays,
+                rx,
+                ry,
                 r0,
                 r1,
                 c0,
