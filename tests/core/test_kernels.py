@@ -87,6 +87,52 @@ def test_refine_floor_matches_numpy(monkeypatch):
     )
 
 
+def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
+    # The compiled seed choice and scores of the refined planes give the floor the numpy
+    # path gives: the same plane, inliers and noise, on a view with a board on the floor.
+    from palletpose.config import FloorConfig, PointsConfig
+    from palletpose.core import floor as F
+    from palletpose.core.points import prepare_frame
+
+    prep = prepare_frame(frame.to_depth_frame(mount=False), PointsConfig())
+    cfg = FloorConfig()
+    pts = F._sample_floor_points(prep, cfg, np.random.default_rng(4))
+    got = []
+    seeds = []
+    real = F._refine_floor
+
+    def spy(*a):
+        seeds.append(float(a[4]))
+        return real(*a)
+
+    monkeypatch.setattr(F, "_refine_floor", spy)
+    for numba in (True, False):
+        monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+        got.append(F._fit_floor(pts, prep.up_prior, prep.viewpoint, cfg, np.random.default_rng(9)))
+    (na, oa, ma, fa), (nb, ob, mb, fb) = got
+    assert len(seeds) == 6 and seeds[:3] == seeds[3:]  # three distinct seeds, the same ones
+    assert np.allclose(na, nb, atol=1e-12) and abs(oa - ob) < 1e-12
+    assert np.array_equal(ma, mb)
+    assert abs(fa.c0 - fb.c0) < 1e-12 and abs(fa.c2 - fb.c2) < 1e-12
+
+
+def test_floor_scores_sum_as_numpy():
+    rng = np.random.default_rng(8)
+    pts = rng.normal(0, 0.01, (2500, 3)) + [0.0, 0.0, 0.0]
+    r = np.sort(rng.uniform(0.5, 5.0, 2500))
+    normals = np.array([[0.0, 0.0, 1.0], [0.001, 0.0, 1.0], [0.0, 0.003, 1.0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = np.array([0.0, 0.002, -0.004])
+    c0, c2 = 0.002, 0.0008
+    got = K.floor_scores(pts, r, c0, c2, normals, offsets)
+    sig = c0 + c2 * r**2
+    w = 1.0 / (sig + 0.002) ** 2
+    for t in range(3):
+        inside = np.abs(pts @ normals[t] + offsets[t]) <= 0.004 + 3.0 * sig
+        assert 0 < inside.sum() < len(pts)
+        assert got[t] == pytest.approx(float(w[inside].sum()), rel=1e-15)
+
+
 def test_floor_samples_and_range_order_match_numpy(frame, monkeypatch):
     from palletpose.config import FloorConfig, PointsConfig
     from palletpose.core import floor as F

@@ -51,6 +51,8 @@ __all__ = [
     "floor_by_range",
     "floor_noise_about",
     "floor_ranges",
+    "floor_scores",
+    "floor_seeds",
     "gather_crossings",
     "generic_runs",
     "grid_integrals",
@@ -750,6 +752,57 @@ if HAVE_NUMBA:
                 cnt += 1
                 ss += res[i] * res[i]
         return c0, c2, cnt, np.sqrt(ss / cnt) if cnt else 0.0
+
+    @njit
+    def floor_seeds(n, off, order, best, count, cos_max, off_tol):  # pragma: no cover
+        """``floor._fit_floor``'s refinement seeds: ``best``, then hypotheses in ``order``
+        (ascending cost) that differ from every seed so far in tilt (cosine below
+        ``cos_max``) or offset (more than ``off_tol``), up to ``count``."""
+        seeds = np.empty(count, np.int64)
+        seeds[0] = best
+        m = 1
+        for k in order:
+            if m == count:
+                break
+            if k == best:
+                continue
+            distinct = True
+            for t in range(m):
+                j = seeds[t]
+                dot = n[k, 0] * n[j, 0] + n[k, 1] * n[j, 1] + n[k, 2] * n[j, 2]
+                if dot >= cos_max and abs(off[k] - off[j]) <= off_tol:
+                    distinct = False
+                    break
+            if distinct:
+                seeds[m] = k
+                m += 1
+        return seeds[:m]
+
+    @njit
+    def floor_scores(pts, rng, c0, c2, normals, offsets):  # pragma: no cover - compiled
+        """``floor._fit_floor``'s score of each refined plane: the summed inverse-variance
+        weights (numpy's pairwise sum) of the samples within 4 mm + 3 sigma of it, sigma
+        from the first plane's noise model (c0 + c2 z²)."""
+        N = pts.shape[0]
+        S = offsets.shape[0]
+        sig = np.empty(N)
+        for i in range(N):
+            sig[i] = c0 + c2 * (rng[i] * rng[i])
+        scores = np.empty(S)
+        w = np.empty(N)
+        for t in range(S):
+            a0, a1, a2, o = normals[t, 0], normals[t, 1], normals[t, 2], offsets[t]
+            m = 0
+            for i in range(N):
+                if (
+                    abs(pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + o)
+                    <= 0.004 + 3.0 * sig[i]
+                ):
+                    g = sig[i] + 0.002
+                    w[m] = 1.0 / (g * g)
+                    m += 1
+            scores[t] = _numpy_sum(w[:m])
+        return scores
 
     @njit
     def grid_integrals(S, B, nrow, pad):  # pragma: no cover - compiled
@@ -2354,3 +2407,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
+    floor_seeds = floor_scores = None  # type: ignore[assignment]

@@ -35,6 +35,7 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
+_COS_HALF_DEG = float(np.cos(np.radians(0.5)))  # refinement seeds differ by more in tilt
 
 
 class FloorFitError(RuntimeError):
@@ -228,21 +229,35 @@ def _fit_floor(
         best = int(lowest)
     # Refine the best few distinct hypotheses; their local optima can differ on a noisy or
     # cluttered floor, so the winner is chosen after refinement, by a common noise model.
-    order = [best] + [int(k) for k in np.argsort(cost) if k != best]
-    seeds: list[int] = []
-    for k in order:
-        if len(seeds) == 3:
-            break
-        if all(n[k] @ n[j] < np.cos(np.radians(0.5)) or abs(off[k] - off[j]) > 0.01 for j in seeds):
-            seeds.append(k)
+    if _k.HAVE_NUMBA:
+        seeds = _k.floor_seeds(n, off, np.argsort(cost), best, 3, _COS_HALF_DEG, 0.01).tolist()
+    else:
+        order = [best] + [int(k) for k in np.argsort(cost) if k != best]
+        seeds = []
+        for k in order:
+            if len(seeds) == 3:
+                break
+            if all(n[k] @ n[j] < _COS_HALF_DEG or abs(off[k] - off[j]) > 0.01 for j in seeds):
+                seeds.append(k)
     # Refinement works on the points in range order: no sort per iteration.
     order_r, pts_r, rng_r, thr_r = by_range
     refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
     pts, rng_pts = pts_r, rng_r
-    sig = refined[0][3].sigma(rng_pts)
-    band = 0.004 + 3.0 * np.asarray(sig)
-    w = 1.0 / (np.asarray(sig) + 0.002) ** 2
-    scores = [float(w[np.abs(pts @ nn + oo) <= band].sum()) for nn, oo, *_ in refined]
+    noise0 = refined[0][3]
+    if _k.HAVE_NUMBA:
+        scores = _k.floor_scores(
+            pts,
+            rng_pts,
+            noise0.c0,
+            noise0.c2,
+            np.array([r[0] for r in refined]),
+            np.array([r[1] for r in refined]),
+        ).tolist()
+    else:
+        sig = noise0.sigma(rng_pts)
+        band = 0.004 + 3.0 * np.asarray(sig)
+        w = 1.0 / (np.asarray(sig) + 0.002) ** 2
+        scores = [float(w[np.abs(pts @ nn + oo) <= band].sum()) for nn, oo, *_ in refined]
     pick = int(np.argmax(scores))
     # As above: a parallel, well-supported plane clearly below the winner is the floor.
     for k, (nn, oo, *_) in enumerate(refined):
