@@ -118,7 +118,7 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
 
 def test_floor_scores_sum_as_numpy():
     rng = np.random.default_rng(8)
-    pts = rng.normal(0, 0.01, (2500, 3)) + [0.0, 0.0, 0.0]
+    pts = rng.normal(0, 0.01, (2500, 3))
     r = np.sort(rng.uniform(0.5, 5.0, 2500))
     normals = np.array([[0.0, 0.0, 1.0], [0.001, 0.0, 1.0], [0.0, 0.003, 1.0]])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
