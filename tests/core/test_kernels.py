@@ -34,10 +34,38 @@ def test_detections_agree_with_the_numpy_path(frame, monkeypatch):
     assert np.allclose(a.floor.normal, b.floor.normal, atol=1e-6)
 
 
-def test_sanitize_depth():
-    d = np.array([[1.0, np.nan, -2.0], [np.inf, 0.0, 3.0]], np.float32)
-    out, n = K.sanitize_depth(d)
-    assert n == 2 and out.tolist() == [[1.0, 0.0, 0.0], [0.0, 0.0, 3.0]]
+def test_count_valid():
+    d = np.array([[1.0, np.nan, -2.0, -0.0], [np.inf, 0.0, 3.0, 4.0], [5.0, 6.0, 0, 0]], np.float32)
+    assert K.count_valid(d, d.size) == 5
+    assert K.count_valid(d, 1) == 1  # stops after the row that reaches the limit
+    assert K.count_valid(d, 2) == 3
+    assert K.count_valid(np.zeros((0, 4), np.float32), 3) == 0
+
+
+def test_invalid_depth_reads_as_no_measurement(frame):
+    # The compiled passes read the depth as given: NaN, inf and negative pixels must count as
+    # no return exactly as zeros do (the numpy path's sanitized copy), detections included.
+    from dataclasses import replace
+
+    from palletpose import PalletDetector
+    from palletpose.config import PointsConfig
+    from palletpose.core.points import prepare_frame
+
+    df = frame.to_depth_frame(mount=False)
+    rng = np.random.default_rng(21)
+    bad = rng.random(df.depth.shape) < 0.05
+    dirty = df.depth.copy()
+    dirty[bad] = rng.choice(np.array([np.nan, np.inf, -1.0, -0.0, 0.0], np.float32), bad.sum())
+    zeroed = np.where(bad, np.float32(0.0), df.depth)
+    a, b = (PalletDetector().detect(replace(df, depth=d)) for d in (dirty, zeroed))
+    assert len(a.detections) == len(b.detections) == 1
+    assert np.array_equal(a.detections[0].T_camera_pallet, b.detections[0].T_camera_pallet)
+    assert [(r.stage, r.reason, r.value) for r in a.rejected] == [
+        (r.stage, r.reason, r.value) for r in b.rejected
+    ]
+    p_dirty = prepare_frame(replace(df, depth=dirty), PointsConfig())
+    assert p_dirty.valid_count == int((~bad & (df.depth > 0)).sum())
+    assert p_dirty.depth is dirty or not K.HAVE_NUMBA  # no copy where numba reads it
 
 
 def test_msac_costs_match_numpy():
@@ -134,12 +162,16 @@ def test_floor_scores_sum_as_numpy():
 
 
 def test_floor_samples_and_range_order_match_numpy(frame, monkeypatch):
+    from dataclasses import replace
+
     from palletpose.config import FloorConfig, PointsConfig
     from palletpose.core import floor as F
     from palletpose.core.points import prepare_frame
 
-    prep = prepare_frame(frame.to_depth_frame(mount=False), PointsConfig())
-    prep.depth[300:320, 100:400] = 0  # a patch without returns
+    df = frame.to_depth_frame(mount=False)
+    depth = df.depth.copy()
+    depth[300:320, 100:400] = 0  # a patch without returns
+    prep = prepare_frame(replace(df, depth=depth), PointsConfig())
     cfg = FloorConfig()
     got = []
     for numba in (True, False):

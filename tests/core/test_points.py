@@ -52,12 +52,22 @@ def test_undistortion_inverts_plumb_bob():
     assert np.max(np.abs(xu - x)) < 1e-7 and np.max(np.abs(yu - y)) < 1e-7
 
 
-def test_invalid_pixels_carry_no_measurement():
+@pytest.mark.parametrize("numba", [True, False])
+def test_invalid_pixels_carry_no_measurement(numba, monkeypatch):
+    from palletpose.core import _kernels as K
+
+    if numba and not K.HAVE_NUMBA:
+        pytest.skip("numba is not installed (extra 'fast')")
+    monkeypatch.setattr(K, "HAVE_NUMBA", numba)
     d = np.full((48, 64), 2.0, dtype=np.float32)
     d[0, 0], d[0, 1], d[0, 2], d[0, 3] = np.nan, np.inf, -1.0, 0.0
     prep = prepare_frame(DepthFrame(d, INTR), PointsConfig())
     assert prep.valid_count == 48 * 64 - 4
-    assert np.all(prep.depth[0, :4] == 0)
+    assert prep.has_valid(3) and prep.has_valid(48 * 64 - 4) and not prep.has_valid(48 * 64 - 3)
+    if numba:  # read as given: the compiled passes take these as no measurement
+        assert prep.depth is d
+    else:  # a sanitized copy
+        assert np.all(prep.depth[0, :4] == 0) and np.isnan(d[0, 0])
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,7 @@ modules compute the same values and remain the fallback (``tests/core/test_kerne
 compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for comparison or
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
-By stage: points ``sanitize_depth``, ``lattice_above``, ``lattice_median``; floor
+By stage: points ``count_valid``, ``lattice_above``, ``lattice_median``; floor
 ``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``,
 ``refine_floor``, ``floor_noise_about``; band ``band_select`` (rows out of the band's reach
 skipped), ``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
@@ -39,6 +39,7 @@ __all__ = [
     "cluster_cells",
     "column_means",
     "column_means32",
+    "count_valid",
     "em_face_line",
     "evidence_grid",
     "face_line_ransac",
@@ -73,7 +74,6 @@ __all__ = [
     "ray_crossings",
     "refine_floor",
     "refit_columns",
-    "sanitize_depth",
     "score_templates",
     "sor_keep_low",
     "template_scores",
@@ -217,20 +217,17 @@ if HAVE_NUMBA:
         return (m + b) / 2
 
     @njit
-    def sanitize_depth(d: np.ndarray) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
-        """Copy of ``d`` with NaN, inf and non-positive pixels set to 0; and the valid count."""
+    def count_valid(d, limit):  # pragma: no cover - compiled
+        """Pixels of ``d`` in (0, inf), counted row by row until there are ``limit``."""
         H, W = d.shape
-        out = np.empty((H, W), np.float32)
         n = 0
         for r in range(H):
             for c in range(W):
                 v = d[r, c]
-                if v > 0 and v < np.inf:
-                    out[r, c] = v
-                    n += 1
-                else:
-                    out[r, c] = 0.0
-        return out, n
+                n += 1 if v > 0 and v < np.inf else 0
+            if n >= limit:
+                break
+        return n
 
     @njit
     def band_select(
@@ -270,7 +267,7 @@ if HAVE_NUMBA:
             xr = r if sx else 0
             for c in range(0, W, stride):
                 z = depth[r, c]
-                if z < dmin or z > dmax:
+                if not (z >= dmin and z <= dmax):  # NaN too: no measurement
                     continue
                 x = rx[xr, c] * z
                 y = ry[r, c * sy] * z
@@ -568,7 +565,7 @@ if HAVE_NUMBA:
             xr = r if sx else 0
             for c in range(lo, min(row_hi[r - r0], c1), stride):
                 z = depth[r, c]
-                missing = z <= 0
+                missing = not (z > 0 and z < np.inf)  # NaN, inf, <= 0: no measurement
                 if missing:
                     z = far
                 x = rx[xr, c] * z
@@ -2065,7 +2062,7 @@ if HAVE_NUMBA:
         n = 0
         for r in range(r0, H, step):
             for c in range(0, W, step):
-                if depth[r, c] > 0:
+                if depth[r, c] > 0 and depth[r, c] < np.inf:
                     rr[n] = r
                     cc[n] = c
                     n += 1
@@ -2394,7 +2391,7 @@ if HAVE_NUMBA:
         return _median_scratch(v[:n]) if n > 0 else np.nan
 
 else:  # keep the names importable; callers check HAVE_NUMBA first
-    sanitize_depth = band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
+    band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
@@ -2407,4 +2404,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
-    floor_seeds = floor_scores = None  # type: ignore[assignment]
+    floor_seeds = floor_scores = count_valid = None  # type: ignore[assignment]

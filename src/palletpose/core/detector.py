@@ -226,7 +226,7 @@ class PalletDetector:
         warnings: list[str] = []
         with timer.stage("points"):
             prep = prepare_frame(frame, cfg.points)
-        if prep.valid_count < 3:
+        if not prep.has_valid(3):
             warnings.append("frame holds no valid depth")
             return self._result([], rejected, None, timer, t_start, 0, warnings)
         with timer.stage("floor"):

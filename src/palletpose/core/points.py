@@ -34,9 +34,12 @@ F32 = NDArray[np.float32]
 class PreparedFrame:
     """A frame in the detector's working form.
 
-    Organized frames keep ``depth`` (H×W float32, 0 = none) and ``rays`` (H×W×2 slopes);
-    unorganized ones keep ``points`` (N×3 float32, finite). ``up_prior`` and ``forward`` are the
-    likely gravity-up and viewing directions in the input frame.
+    Organized frames keep ``depth`` (H×W float32) and ``rays`` (H×W×2 slopes); unorganized
+    ones keep ``points`` (N×3 float32, finite). A depth value is a measurement where it lies in
+    (0, inf): without numba invalid pixels (NaN, inf, <= 0) are set to 0 in a copy; with it the
+    input is kept as it is (no copy: a pass over the image costs as much as the copy) and every
+    compiled pass takes a value outside (0, inf) as no measurement itself. ``up_prior`` and
+    ``forward`` are the likely gravity-up and viewing directions in the input frame.
     """
 
     organized: bool
@@ -48,7 +51,23 @@ class PreparedFrame:
     forward: NDArray[np.float64]
     T_base_input: NDArray[np.float64] | None
     intrinsics: CameraIntrinsics | None
-    valid_count: int
+    counted_valid: int | None  # None: not counted yet (see ``valid_count``)
+
+    @property
+    def valid_count(self) -> int:
+        """Valid pixels (points); counted on first use where the preparation did not."""
+        if self.counted_valid is None:
+            assert self.depth is not None
+            self.counted_valid = int(_k.count_valid(self.depth, self.depth.size))
+        return self.counted_valid
+
+    def has_valid(self, n: int) -> bool:
+        """Whether at least ``n`` pixels (points) are valid; an image is scanned only until
+        it has them (its first rows, mostly)."""
+        if self.counted_valid is not None:
+            return self.counted_valid >= n
+        assert self.depth is not None
+        return int(_k.count_valid(self.depth, n)) >= n
 
     def points_at(self, rows: NDArray[np.intp], cols: NDArray[np.intp]) -> F32:
         """Back-project organized pixels (rows, cols) to N×3 points."""
@@ -133,7 +152,9 @@ def ray_row_bounds(intrinsics: CameraIntrinsics) -> NDArray[np.float64]:
     return b
 
 
-def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig) -> tuple[F32, int]:
+def _check_depth(
+    depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig
+) -> tuple[F32, int | None]:
     if not isinstance(intrinsics, CameraIntrinsics):
         raise ValueError(f"intrinsics: expected CameraIntrinsics, got {type(intrinsics).__name__}")
     arr = np.asarray(depth)
@@ -166,10 +187,11 @@ def _check_depth(depth: Any, intrinsics: CameraIntrinsics, config: PointsConfig)
             f"depth: median {med:.1f} looks like millimetres, but depth must be in metres "
             "(multiply by 0.001)"
         )
-    # Invalid pixels (NaN, inf, <= 0) become 0 = no measurement.
     if _k.HAVE_NUMBA:
-        out, n_valid = _k.sanitize_depth(np.ascontiguousarray(d))
-        return out, int(n_valid)
+        # Kept as it is: the compiled passes read invalid pixels (NaN, inf, <= 0) as no
+        # measurement, and the valid ones are counted only when asked for.
+        return np.ascontiguousarray(d), None
+    # Invalid pixels (NaN, inf, <= 0) become 0 = no measurement.
     assert finite_pos is not None
     return np.where(finite_pos, d, np.float32(0.0)).astype(np.float32, copy=False), int(
         np.count_nonzero(finite_pos)
@@ -195,7 +217,7 @@ def prepare_frame(frame: DepthFrame | PointCloudFrame, config: PointsConfig) -> 
             forward=np.array([0.0, 0.0, 1.0]),
             T_base_input=T,
             intrinsics=frame.intrinsics,
-            valid_count=n_valid,
+            counted_valid=n_valid,
         )
     if isinstance(frame, PointCloudFrame):
         pts = as_points(frame.points, "points").astype(np.float32, copy=False)
@@ -229,6 +251,6 @@ def prepare_frame(frame: DepthFrame | PointCloudFrame, config: PointsConfig) -> 
             forward=np.array([0.0, 0.0, 1.0]) if optical else np.array([1.0, 0.0, 0.0]),
             T_base_input=T,
             intrinsics=None,
-            valid_count=len(pts),
+            counted_valid=len(pts),
         )
     raise ValueError(f"frame: expected DepthFrame or PointCloudFrame, got {type(frame).__name__}")

@@ -59,7 +59,7 @@ class VerticalPlane:
 def band_view(frame: DepthFrame, config: DetectorConfig) -> BandView | str:
     """The band of ``frame``, or the reason there is none."""
     prep = prepare_frame(frame, config.points)
-    if prep.valid_count < 3:
+    if not prep.has_valid(3):
         return "frame holds no valid depth"
     try:
         floor, noise = estimate_floor(prep, config.floor)
