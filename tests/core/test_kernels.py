@@ -662,6 +662,50 @@ def test_em_face_line_matches_numpy(monkeypatch):
         assert abs(o1 - 2.0 - 0.002 * trial) < 0.002  # the face, not the background behind it
 
 
+def test_polish_matches_numpy_with_distances_on_the_bin_edges(monkeypatch):
+    """The compiled polish bins the first fit's distances as numpy's histogram does, also
+    for distances exactly on a bin edge (the arithmetic guess is moved onto the edges)."""
+    from palletpose.core.detector import polish_plane
+    from palletpose.core.roi import Evidence
+    from palletpose.core.template import FaceFrame
+
+    rng = np.random.default_rng(12)
+    t_med = 0.0203  # a bin edge the arithmetic guess puts one bin low (it is corrected)
+    bin_w = max(0.002, t_med / 8.0)
+    edges = np.arange(-t_med, t_med + bin_w, bin_w)
+    # The float32 distance at or just above edge 8: its bin is 8, the guess's 7.
+    x8 = np.float32(edges[8])
+    x8 = x8 if float(x8) >= edges[8] else np.nextafter(x8, np.float32(1))
+    inv_w = (len(edges) - 1) / (edges[-1] - edges[0])
+    assert int((float(x8) - edges[0]) * inv_w) == 7 and edges[8] <= float(x8) < edges[9]
+    for trial in range(8):
+        n = 3000
+        s = rng.uniform(-0.5, 0.5, n)
+        h = rng.uniform(0.0, 0.15, n)
+        dist = np.where(rng.random(n) < 0.6, rng.normal(0, 0.004, n), -rng.uniform(0, 0.1, n))
+        on_edge = rng.random(n) < 0.3
+        dist[on_edge] = rng.choice(edges, on_edge.sum())  # next to the edges (float32)
+        dist[rng.random(n) < 0.4] = x8  # the mode: its bin decides the first fit
+        level = np.column_stack([s, 2.0 + dist, h]).astype(np.float32)
+        ev = Evidence(
+            s.astype(np.float32),
+            h.astype(np.float32),
+            dist.astype(np.float32),
+            np.full(n, 2.0, np.float32),
+            level,
+            np.zeros(n, bool),
+        )
+        face = FaceFrame(np.array([0.0, -1.0]), 2.0, np.array([0.0, 2.0]), 0.0)
+        t_model = np.full(n, t_med)
+        args = (ev, face, t_model, np.zeros(3), 0.02, 0.001, (-0.5, 0.5), t_med)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        f1, s1 = polish_plane(*args)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        f2, s2 = polish_plane(*args)
+        assert np.allclose(f1.normal, f2.normal, atol=1e-12), trial
+        assert abs(f1.offset - f2.offset) < 1e-12 and abs(s1 - s2) < 1e-12, trial
+
+
 def test_knn_mean_distances_equal_the_kd_tree():
     """The sweep's mean neighbour distances are a k-d tree's, bit for bit (so the outlier
     mask is the same), for surfaces, blobs, duplicates and several k."""

@@ -1637,6 +1637,7 @@ if HAVE_NUMBA:
         nsel = 0
         e_lo = edges[0]  # locals: through the array, loaded again after each store
         e_hi = edges[nb]
+        inv_w = nb / (e_hi - e_lo) if e_hi > e_lo else 0.0
         for i in range(N):
             if (
                 abs(dist[i]) <= W + 0.05
@@ -1659,7 +1660,14 @@ if HAVE_NUMBA:
                     nsel += 1
                     x = dist[i]
                     if x >= e_lo and x <= e_hi:
-                        bi = np.searchsorted(edges, x, side="right") - 1
+                        # searchsorted(edges, x, "right") - 1: the last edge at or below x,
+                        # from the arithmetic guess moved onto it (equal bins, so a step at
+                        # most; the comparisons with the edges themselves decide).
+                        bi = min(int((x - e_lo) * inv_w), nb)
+                        while bi < nb and edges[bi + 1] <= x:
+                            bi += 1
+                        while bi > 0 and edges[bi] > x:
+                            bi -= 1
                         if bi >= nb:
                             bi = nb - 1
                         hist[bi] += 1
