@@ -80,3 +80,24 @@ def test_check_transform_accepts_what_allclose_accepts():
             assert str(e).startswith("T_base_camera: ")
             got = False
         assert got == want, trial
+
+
+def test_floor_pitch_and_roll_are_the_signed_angles():
+    # The floor's pitch and roll, written out for the camera axes, are signed_angle_about's
+    # values bit for bit (signs of zero included), for level, pitched and rolled floors.
+    from palletpose.core.floor import _describe
+
+    rng = np.random.default_rng(16)
+    minus_y = np.array([0.0, -1.0, 0.0])
+    for trial in range(3000):
+        n = rng.normal(0, 0.3, 3) + minus_y * rng.uniform(0.5, 2)
+        if trial % 5 == 0:
+            n[2] = 0.0
+        if trial % 7 == 0:
+            n[0] = 0.0
+        fl = _describe(n, 1.0, "fitted", 0, 0.0)
+        u = n / np.linalg.norm(n)
+        pitch = np.degrees(signed_angle_about(minus_y, u, np.array([1.0, 0, 0])))
+        roll = np.degrees(signed_angle_about(minus_y, u, np.array([0, 0, 1.0])))
+        for got, want in ((fl.pitch_deg, pitch), (fl.roll_deg, roll)):
+            assert got == want and np.copysign(1, got) == np.copysign(1, want), (trial, n)

@@ -20,7 +20,7 @@ from palletpose.config import FloorConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.points import PreparedFrame
 from palletpose.core.seeding import fresh_generator
-from palletpose.geometry import cross3, signed_angle_about, stable_argsort
+from palletpose.geometry import cross3, stable_argsort
 from palletpose.types import FloorEstimate
 
 __all__ = [
@@ -70,8 +70,12 @@ def _describe(normal: F64, offset: float, source: str, inliers: int, rms: float)
     # Pitch/roll of an optical camera relative to the floor: the angle of the floor normal from
     # the camera's -y axis about x (pitch, positive = looking down) and about z (roll).
     n = normal / np.linalg.norm(normal)
-    pitch = np.degrees(signed_angle_about(np.array([0.0, -1.0, 0.0]), n, np.array([1.0, 0, 0])))
-    roll = np.degrees(signed_angle_about(np.array([0.0, -1.0, 0.0]), n, np.array([0, 0, 1.0])))
+    # signed_angle_about(-y, n, x) and (-y, n, z) written out: projected onto the plane of x
+    # (z), n is (0, n1, n2) ((n0, n1, 0)), and the angle's sine and cosine terms are -n2 (n0)
+    # and -n1, exactly (+ 0.0: the products with zero made a negative zero positive there).
+    n0, n1, n2 = float(n[0]), float(n[1]), float(n[2])
+    pitch = np.degrees(np.arctan2(-n2 + 0.0, -n1 + 0.0))
+    roll = np.degrees(np.arctan2(n0 + 0.0, -n1 + 0.0))
     return FloorEstimate(
         normal=n,
         offset=float(offset),
