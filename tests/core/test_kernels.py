@@ -129,9 +129,9 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
     seeds = []
     real = F._refine_floor
 
-    def spy(*a):
+    def spy(*a, **kw):
         seeds.append(float(a[4]))
-        return real(*a)
+        return real(*a, **kw)
 
     monkeypatch.setattr(F, "_refine_floor", spy)
     for numba in (True, False):

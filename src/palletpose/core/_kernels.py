@@ -50,6 +50,7 @@ __all__ = [
     "face_voxels",
     "fine_profile",
     "floor_by_range",
+    "floor_final_noise",
     "floor_noise_about",
     "floor_ranges",
     "floor_scores",
@@ -681,10 +682,10 @@ if HAVE_NUMBA:
         return max(0.0, c0), max(0.0, c2)
 
     @njit
-    def refine_floor(pts, rng, thresh, n0, off0, up):  # pragma: no cover - compiled
+    def refine_floor(pts, rng, thresh, n0, off0, up, final):  # pragma: no cover - compiled
         """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
         offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
-        of the final plane on it."""
+        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them)."""
         N = pts.shape[0]
         mask = np.empty(N, np.bool_)
         res = np.empty(N)
@@ -713,11 +714,20 @@ if HAVE_NUMBA:
                 for i in range(N):
                     mask[i] = abs(res[i]) <= thresh[i]
         n, off = _floor_lsq(pts, mask, w, up)
+        f0 = f2 = np.nan
+        if final:
+            f0, f2 = floor_final_noise(pts, rng, mask, n, off)
+        return n, off, mask, c0, c2, f0, f2
+
+    @njit
+    def floor_final_noise(pts, rng, mask, n, off):  # pragma: no cover - compiled
+        """``refine_floor``'s noise about its final plane (n, off) on its inliers."""
+        N = pts.shape[0]
+        res = np.empty(N)
         a0, a1, a2 = n[0], n[1], n[2]
         for i in range(N):
             res[i] = pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off
-        f0, f2 = _floor_noise(res, rng, mask)
-        return n, off, mask, c0, c2, f0, f2
+        return _floor_noise(res, rng, mask)
 
     @njit
     def floor_noise_about(pts, rng, thresh, n, off):  # pragma: no cover - compiled
@@ -2412,4 +2422,4 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
-    floor_seeds = floor_scores = count_valid = None  # type: ignore[assignment]
+    floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

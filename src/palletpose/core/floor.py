@@ -245,7 +245,11 @@ def _fit_floor(
                 seeds.append(k)
     # Refinement works on the points in range order: no sort per iteration.
     order_r, pts_r, rng_r, thr_r = by_range
-    refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
+    # The noise about the final plane is wanted of the winner only.
+    refined = [
+        _refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior, final=False)
+        for k in seeds
+    ]
     pts, rng_pts = pts_r, rng_r
     noise0 = refined[0][3]
     if _k.HAVE_NUMBA:
@@ -273,6 +277,9 @@ def _fit_floor(
         ):
             pick = k
     normal, offset, mask_r, _, final_noise = refined[pick]
+    if final_noise is None:
+        c0, c2 = _k.floor_final_noise(pts_r, rng_r, mask_r, normal, offset)
+        final_noise = FloorNoise(float(c0), float(c2))
     mask = np.zeros(n_pts, dtype=bool)
     mask[order_r] = mask_r
     return normal, offset, mask, final_noise
@@ -285,19 +292,27 @@ def _refine_floor(
     n0: F64,
     off0: float,
     up_prior: F64,
-) -> tuple[F64, float, NDArray[np.bool_], FloorNoise, FloorNoise]:
+    final: bool = True,
+) -> tuple[F64, float, NDArray[np.bool_], FloorNoise, FloorNoise | None]:
     """Iteratively reweighted refit of one hypothesis; ``pts`` sorted by range ``rng_pts``.
-    Returns (normal, offset, inliers, the noise that set them, the noise about the result)."""
+    Returns (normal, offset, inliers, the noise that set them, the noise about the result);
+    compiled, the last is None unless ``final`` (``_k.floor_final_noise`` gives it)."""
     if _k.HAVE_NUMBA:
         normal, offset, mask, c0, c2, f0, f2 = _k.refine_floor(
-            pts, rng_pts, thresh, np.asarray(n0, dtype=np.float64), off0, up_prior.astype(float)
+            pts,
+            rng_pts,
+            thresh,
+            np.asarray(n0, dtype=np.float64),
+            off0,
+            up_prior.astype(float),
+            final,
         )
         return (
             normal,
             float(offset),
             mask,
             FloorNoise(float(c0), float(c2)),
-            FloorNoise(float(f0), float(f2)),
+            FloorNoise(float(f0), float(f2)) if final else None,
         )
     mask = np.abs(pts @ n0 + off0) <= thresh
     weights = np.ones(len(pts))
