@@ -7,8 +7,9 @@ debugging). Kernels are compiled on first use and cached on disk by numba (``cac
 
 By stage: points ``count_valid``, ``lattice_above``, ``lattice_median``; floor
 ``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``,
-``refine_floor``, ``floor_noise_about``; band ``band_select`` (rows out of the band's reach
-skipped), ``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
+``floor_seeds``, ``refine_floor``, ``floor_scores``, ``floor_final_noise``,
+``floor_noise_about``; band ``band_select`` (rows out of the band's reach skipped),
+``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
 ``cluster_cells``; outliers ``face_voxels`` (``sor_keep_low``, ``knn_mean_distances``); face
 RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``,
 ``face_voxel_span``; evidence ``quad_row_bounds``, ``gather_crossings``, ``face_thresholds``,
@@ -20,7 +21,9 @@ RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``colu
 two pivots of a sample, which every kernel's median uses) and ``column_means32`` (rejection
 centres). Sums that must match numpy's follow its order (pairwise along a contiguous axis,
 row by row along axis 0); numba raises on a scalar division by zero where numpy gives NaN,
-so such divisions are guarded.
+so such divisions are guarded. The depth is read as given (no sanitized copy): every pass
+over it takes a value outside (0, inf) as no measurement. Ray slopes come as ``rx`` (1×W, or
+H×W with distortion) and ``ry`` (H×1, or H×W), indexed ``rx[r or 0, c]``, ``ry[r, c or 0]``.
 """
 
 from __future__ import annotations
