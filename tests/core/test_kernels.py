@@ -409,6 +409,54 @@ def test_band_choice_matches_numpy(monkeypatch, refs, scalar):
         assert x.dtype == y.dtype and np.array_equal(x, y), f
 
 
+@pytest.mark.parametrize("stride", [1, 2, 3])
+@pytest.mark.parametrize("separable", [True, False])
+def test_band_select_keeps_the_pixels_the_arithmetic_keeps(frame, stride, separable):
+    # The two-pass band selection (a vectorized in-band mask per row, then the kept pixels'
+    # coordinates) equals the plain per-pixel arithmetic written in numpy, bit for bit, with
+    # invalid depths (NaN, inf, <= 0) in the frame and both layouts of the ray slopes.
+    from dataclasses import replace
+
+    from palletpose.config import DetectorConfig
+    from palletpose.core import band, floor, points
+
+    cfg = DetectorConfig()
+    df = frame.to_depth_frame(mount=False)
+    rng = np.random.default_rng(22)
+    depth = df.depth.copy()
+    bad = rng.random(depth.shape) < 0.03
+    depth[bad] = rng.choice(np.array([np.nan, np.inf, -1.0, 0.0], np.float32), bad.sum())
+    prep = points.prepare_frame(replace(df, depth=depth), cfg.points)
+    fl, _ = floor.estimate_floor(prep, cfg.floor)
+    lf = band.level_frame(fl, prep.forward)
+    table = points.ray_table(df.intrinsics)
+    rx, ry = points.ray_slopes(df.intrinsics) if separable else points._split_slopes(table)
+    M, off = lf.columns, float(lf.offset)
+    d0, d1, h0, h1 = 0.3, 6.0, 0.01, 0.2
+    no_skip = np.tile([-1e30, 1e30, -1e30, 1e30], (depth.shape[0], 1))
+    got = K.band_select(depth, rx, ry, no_skip, stride, M, off, d0, d1, h0, h1)
+    z = depth[::stride, ::stride]
+    x = table[::stride, ::stride, 0] * z
+    y = table[::stride, ::stride, 1] * z
+    with np.errstate(invalid="ignore"):
+        h = x * M[0, 2] + y * M[1, 2] + z * M[2, 2] + off
+        keep = (z >= d0) & (z <= d1) & (h >= h0) & (h <= h1)
+    rr, cc = np.nonzero(keep)
+    xs, ys, zs = x[rr, cc], y[rr, cc], z[rr, cc]
+    want_level = np.stack(
+        [
+            xs * M[0, 0] + ys * M[1, 0] + zs * M[2, 0],
+            xs * M[0, 1] + ys * M[1, 1] + zs * M[2, 1],
+            h[rr, cc],
+        ],
+        axis=1,
+    ).astype(np.float32)
+    assert len(rr) > 500
+    assert np.array_equal(got[2], rr * stride) and np.array_equal(got[3], cc * stride)
+    assert np.array_equal(got[0], want_level)
+    assert np.array_equal(got[1], np.sqrt(xs * xs + ys * ys + zs * zs))
+
+
 def test_lattice_median_matches_numpy():
     rng = np.random.default_rng(17)
     for trial in range(100):

@@ -233,6 +233,35 @@ if HAVE_NUMBA:
                 break
         return n
 
+    @njit_inline
+    def _band_row_mask(
+        depth, r, rx, xr, ry, sy, keep, W, stride, m02, m12, m22, offset, dmin, dmax, hmin, hmax
+    ):  # pragma: no cover - compiled
+        """``keep[j]``: whether pixel (r, stride·j) is in range and in the band. Branch-free
+        with the row's y slope hoisted, so that it vectorizes (the separable slopes, stride 2
+        as a constant)."""
+        nj = (W + stride - 1) // stride
+        if sy == 0:
+            yr = ry[r, 0]
+            if stride == 2:
+                for j in range(nj):
+                    c = 2 * j
+                    z = depth[r, c]
+                    h = (rx[xr, c] * z) * m02 + (yr * z) * m12 + z * m22 + offset
+                    keep[j] = (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
+                return
+            for j in range(nj):
+                c = stride * j
+                z = depth[r, c]
+                h = (rx[xr, c] * z) * m02 + (yr * z) * m12 + z * m22 + offset
+                keep[j] = (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
+            return
+        for j in range(nj):
+            c = stride * j
+            z = depth[r, c]
+            h = (rx[xr, c] * z) * m02 + (ry[r, c] * z) * m12 + z * m22 + offset
+            keep[j] = (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
+
     @njit
     def band_select(
         depth, rx, ry, row_bounds, stride, M, offset, dmin, dmax, hmin, hmax
@@ -241,7 +270,9 @@ if HAVE_NUMBA:
         range, row and column. ``rx``, ``ry``: the rays' slopes (``points.ray_slopes``: 1×W
         and H×1 when separable). ``M`` (3×3) holds the level axes as columns; ``row_bounds``
         (H×4: the least and greatest x and y slope of each row's rays) skips the rows whose
-        pixels cannot reach the band at any depth in range (above the horizon, mostly)."""
+        pixels cannot reach the band at any depth in range (above the horizon, mostly).
+        Each row in two passes: which pixels are in the band (vectorized), then those
+        pixels' coordinates (the same expressions: the same values)."""
         H, W = depth.shape
         sx = rx.shape[0] > 1  # rx holds one row of slopes, or one per image row
         sy = 1 if ry.shape[1] > 1 else 0
@@ -250,6 +281,7 @@ if HAVE_NUMBA:
         rng = np.empty(cap, np.float32)
         rows = np.empty(cap, np.int64)
         cols = np.empty(cap, np.int64)
+        keep = np.empty((W + stride - 1) // stride, np.bool_)
         # The level axes as locals (through M they would be loaded again after each store).
         m00, m01, m02 = M[0, 0], M[0, 1], M[0, 2]
         m10, m11, m12 = M[1, 0], M[1, 1], M[1, 2]
@@ -269,22 +301,24 @@ if HAVE_NUMBA:
             if h_hi < hmin - 1e-3 or h_lo > hmax + 1e-3:
                 continue
             xr = r if sx else 0
-            for c in range(0, W, stride):
-                z = depth[r, c]
-                if not (z >= dmin and z <= dmax):  # NaN too: no measurement
-                    continue
-                x = rx[xr, c] * z
-                y = ry[r, c * sy] * z
-                h = x * m02 + y * m12 + z * m22 + offset
-                if h < hmin or h > hmax:
-                    continue
-                level[n, 0] = x * m00 + y * m10 + z * m20
-                level[n, 1] = x * m01 + y * m11 + z * m21
-                level[n, 2] = h
-                rng[n] = np.sqrt(x * x + y * y + z * z)
-                rows[n] = r
-                cols[n] = c
-                n += 1
+            # NaN and inf depths fail the range test: no measurement.
+            _band_row_mask(
+                depth, r, rx, xr, ry, sy, keep, W, stride, m02, m12, m22, offset,
+                dmin, dmax, hmin, hmax,
+            )  # fmt: skip
+            for j in range(len(keep)):
+                if keep[j]:
+                    c = stride * j
+                    z = depth[r, c]
+                    x = rx[xr, c] * z
+                    y = ry[r, c * sy] * z
+                    level[n, 0] = x * m00 + y * m10 + z * m20
+                    level[n, 1] = x * m01 + y * m11 + z * m21
+                    level[n, 2] = x * m02 + y * m12 + z * m22 + offset
+                    rng[n] = np.sqrt(x * x + y * y + z * z)
+                    rows[n] = r
+                    cols[n] = c
+                    n += 1
         return level[:n], rng[:n], rows[:n], cols[:n]
 
     @njit
