@@ -767,7 +767,7 @@ def test_knn_mean_distances_equal_the_kd_tree():
     dup = np.repeat(rng.uniform(0, 1, (40, 3)), 3, axis=0)
     lattice = np.unique(np.round(face / 0.02) * 0.02, axis=0)  # voxel centres: equal distances
     for pts in (face, blob, dup, lattice, np.vstack([face, blob + np.array([0.5, 2.2, 0.1])])):
-        for k in (3, 8, 13):
+        for k in (3, 8, 13, 20):  # 20: past the branch-free insertion
             got = K.knn_mean_distances(np.ascontiguousarray(pts, dtype=np.float64), k)
             want = cKDTree(pts).query(pts, k=k + 1)[0][:, 1:].mean(axis=1)
             assert np.array_equal(got, want), (len(pts), k)
