@@ -1275,39 +1275,51 @@ if HAVE_NUMBA:
         pi = 0.5
         d = np.empty(N)
         r = np.empty(N)
+        need = np.empty(N, np.int64)
         norm = 1.0 / np.sqrt(2.0 * np.pi)
         for _ in range(iters):
+            # Without branches on the samples (whether one lies in front of the plane is a
+            # coin toss on the face): the window count, the responsibilities that are 1 or 0,
+            # and the samples whose responsibility takes the exponential, listed in order.
             nwin = 0
+            ne = 0
+            a0, a1 = n[0], n[1]
             for i in range(N):
-                d[i] = ab[i, 0] * n[0] + ab[i, 1] * n[1] + off
-                if abs(d[i]) <= W:
-                    nwin += 1
+                di = ab[i, 0] * a0 + ab[i, 1] * a1 + off
+                d[i] = di
+                inw = abs(di) <= W
+                u = di / sigma
+                # In front of the plane the background has no mass: g / (g + 1e-300) is
+                # exactly 1 while g > ~1e-280 (here g > 1e-262).
+                one = inw & (di >= 0) & (u * u <= 1200.0)
+                r[i] = 1.0 if one else 0.0
+                need[ne] = i
+                ne += np.int64(inw) - np.int64(one)
+                nwin += inw
             if nwin < 20:
                 break
+            for t in range(ne):
+                i = need[t]
+                di = d[i]
+                u = di / sigma
+                g = pi * np.exp(-0.5 * u * u) * norm / sigma
+                bg = (1.0 - pi) / W if di < 0 else 0.0
+                r[i] = g / (g + bg + 1e-300)
+            # The sums in sample order, as before; a zero weight (outside the window, or an
+            # exponential that underflowed) leaves every sum as it was, so it is skipped (a
+            # rare, predictable branch). The refit's weighted centroid too.
             rs = 0.0
             rdd = 0.0
-            # The refit's weighted centroid summed here too, in the same order (samples
-            # outside the window add their zero weight, as the refit's own loop did).
             ca = 0.0
             cb = 0.0
             for i in range(N):
-                ri = 0.0
-                di = d[i]
-                if abs(di) <= W:
-                    u = di / sigma
-                    if di >= 0 and u * u <= 1200.0:
-                        # In front of the plane the background has no mass: g / (g + 1e-300)
-                        # is exactly 1 while g > ~1e-280 (here g > 1e-262).
-                        ri = 1.0
-                    else:
-                        g = pi * np.exp(-0.5 * u * u) * norm / sigma
-                        bg = (1.0 - pi) / W if di < 0 else 0.0
-                        ri = g / (g + bg + 1e-300)
+                ri = r[i]
+                if ri != 0.0:
+                    di = d[i]
                     rs += ri
                     rdd += ri * di * di
-                r[i] = ri
-                ca += ri * ab[i, 0]
-                cb += ri * ab[i, 1]
+                    ca += ri * ab[i, 0]
+                    cb += ri * ab[i, 1]
             if rs < 10:
                 break
             pi = min(max(rs / nwin, 0.05), 0.95)
