@@ -34,6 +34,25 @@ def test_detections_agree_with_the_numpy_path(frame, monkeypatch):
     assert np.allclose(a.floor.normal, b.floor.normal, atol=1e-6)
 
 
+def test_read_only_depth_detects_the_same(frame):
+    # A depth image read from a message buffer is read-only; the compiled passes read the
+    # frame as given (no copy), so they must take it, with the same result.
+    from dataclasses import replace
+
+    from palletpose import PalletDetector
+
+    df = frame.to_depth_frame(mount=False)
+    ro = df.depth.copy()
+    ro.setflags(write=False)
+    a = PalletDetector().detect(df)
+    b = PalletDetector().detect(replace(df, depth=ro))
+    assert len(a.detections) == len(b.detections) == 1
+    assert np.array_equal(a.detections[0].T_camera_pallet, b.detections[0].T_camera_pallet)
+    assert [(r.stage, r.reason, r.value) for r in a.rejected] == [
+        (r.stage, r.reason, r.value) for r in b.rejected
+    ]
+
+
 def test_count_valid():
     d = np.array([[1.0, np.nan, -2.0, -0.0], [np.inf, 0.0, 3.0, 4.0], [5.0, 6.0, 0, 0]], np.float32)
     assert K.count_valid(d, d.size) == 5
