@@ -234,33 +234,39 @@ if HAVE_NUMBA:
         return n
 
     @njit_inline
+    def _in_band(z, xs, ys, m02, m12, m22, offset, dmin, dmax, hmin, hmax):  # pragma: no cover
+        """Whether depth ``z`` on the ray of slopes (xs, ys) is in range and in the band
+        (without branches; NaN and inf fail the range test)."""
+        h = (xs * z) * m02 + (ys * z) * m12 + z * m22 + offset
+        return (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
+
+    @njit_inline
     def _band_row_mask(
         depth, r, rx, xr, ry, sy, keep, W, stride, m02, m12, m22, offset, dmin, dmax, hmin, hmax
     ):  # pragma: no cover - compiled
-        """``keep[j]``: whether pixel (r, stride·j) is in range and in the band. Branch-free
-        with the row's y slope hoisted, so that it vectorizes (the separable slopes, stride 2
-        as a constant)."""
+        """``keep[j]``: whether pixel (r, stride·j) is in range and in the band. The loops
+        vectorize with the row's y slope hoisted (separable slopes) and stride 2, the
+        default, as a constant: 1.7x the loop with the stride and the y slope's column
+        taken at run time."""
         nj = (W + stride - 1) // stride
         if sy == 0:
             yr = ry[r, 0]
             if stride == 2:
                 for j in range(nj):
-                    c = 2 * j
-                    z = depth[r, c]
-                    h = (rx[xr, c] * z) * m02 + (yr * z) * m12 + z * m22 + offset
-                    keep[j] = (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
-                return
+                    z = depth[r, 2 * j]
+                    xs = rx[xr, 2 * j]
+                    keep[j] = _in_band(z, xs, yr, m02, m12, m22, offset, dmin, dmax, hmin, hmax)
+            else:
+                for j in range(nj):
+                    z = depth[r, stride * j]
+                    xs = rx[xr, stride * j]
+                    keep[j] = _in_band(z, xs, yr, m02, m12, m22, offset, dmin, dmax, hmin, hmax)
+        else:
             for j in range(nj):
                 c = stride * j
-                z = depth[r, c]
-                h = (rx[xr, c] * z) * m02 + (yr * z) * m12 + z * m22 + offset
-                keep[j] = (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
-            return
-        for j in range(nj):
-            c = stride * j
-            z = depth[r, c]
-            h = (rx[xr, c] * z) * m02 + (ry[r, c] * z) * m12 + z * m22 + offset
-            keep[j] = (z >= dmin) & (z <= dmax) & (h >= hmin) & (h <= hmax)
+                keep[j] = _in_band(
+                    depth[r, c], rx[xr, c], ry[r, c], m02, m12, m22, offset, dmin, dmax, hmin, hmax
+                )
 
     @njit
     def band_select(
