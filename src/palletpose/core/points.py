@@ -8,7 +8,7 @@ coefficients are given), so later stages back-project only the pixels they need.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
@@ -78,7 +78,12 @@ class PreparedFrame:
 
     def slopes(self) -> tuple[F32, F32]:
         """The rays' x and y slopes as the compiled passes index them, ``rx[r or 0, c]`` and
-        ``ry[r, c or 0]``: see :func:`ray_slopes` (cached for the intrinsics' own table)."""
+        ``ry[r, c or 0]``: see :func:`ray_slopes` (cached per intrinsics for their own
+        table; split once per frame for rays of other origin)."""
+        return self._slopes
+
+    @cached_property
+    def _slopes(self) -> tuple[F32, F32]:
         assert self.rays is not None
         if self.intrinsics is not None and self.rays is ray_table(self.intrinsics):
             return ray_slopes(self.intrinsics)
