@@ -6,13 +6,13 @@
 Each configuration is ``NAME=`` (the defaults), ``NAME=PATH.yaml`` (``DetectorConfig.from_yaml``)
 or ``NAME=section.field=value[,section.field=value...]``; the first is the baseline. One
 detector per configuration runs on every benchmark frame (those of ``palletpose bench``,
-seed 0, floor fitted), the configurations in a rotating order, so a slower stretch of the
-machine falls on all of them alike: on this VM, whose speed drifts by a fifth between runs,
-that is what makes a 5 % difference visible. Reported per configuration: the whole call's
-median / p95 / p99 (ms), the median over frames of its time divided by the baseline's on the
-same frame, the stage medians, and recall, precision and median centre error (the benchmark's
-matching). A speed figure, not a test: run it alone, single thread (the script sets the
-thread variables before numpy loads).
+seed 0; the floor fitted unless ``--mount``), the configurations in a rotating order, so a
+slower stretch of the machine falls on all of them alike: on this VM, whose speed drifts by a
+fifth between runs, that is what makes a 5 % difference visible. Reported per configuration:
+the whole call's median / p95 / p99 (ms), the median over frames of its time divided by the
+baseline's on the same frame, the stage medians, and recall, precision and median centre
+error (the benchmark's matching). A speed figure, not a test: run it alone, single thread
+(the script sets the thread variables before numpy loads).
 """
 
 from __future__ import annotations
@@ -134,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=1, help="passes over the frames")
     ap.add_argument("--scale", type=float, default=1.0, help="render smaller (smoke tests)")
+    ap.add_argument(
+        "--mount", action="store_true", help="frames carry the exact camera mount: no floor fit"
+    )
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = ap.parse_args(argv)
     try:
@@ -148,12 +151,12 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {}
     for preset in presets:
         try:
-            fs = prepare_frames(preset, args.frames, seed=0, scale=args.scale)
+            fs = prepare_frames(preset, args.frames, seed=0, scale=args.scale, mount=args.mount)
         except (KeyError, ValueError) as e:
             print(f"--preset {preset}: {e}", file=sys.stderr)
             return 2
         report[preset] = compare(fs, configs, repeat=args.repeat)
-        print(_table(preset, report[preset]))
+        print(_table(preset + (" (known mount)" if args.mount else ""), report[preset]))
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=2))
     return 0
