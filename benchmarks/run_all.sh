@@ -7,6 +7,8 @@
 # 3. streaming: 10 000 detect calls on d435, RSS every 500
 # 4. streams: 8 approach runs of 40 frames per preset, floor fitted and floor tracked
 #    (floor.track), then 10 000 tracked calls on d435 approach runs
+# 5. settings interleaved frame by frame (compare_configs.py): range caps, detection stride,
+#    with and without a known mount (docs/detector.md's table)
 # Run it alone: the runs must not compete with each other (or with anything else) for the
 # two cores. `uptime` is recorded before and after every step.
 set -euo pipefail
@@ -43,4 +45,10 @@ load "after the approach runs"
 palletpose bench --preset d435 --frames 200 --approach 5 --track-floor --stream 10000 \
   --no-open3d --no-startup --json "$OUT/stream_tracked.json" | tee "$OUT/stream_tracked.txt"
 load "after the tracked stream"
+python benchmarks/compare_configs.py --preset all --repeat 2 default= \
+  range4.5=points.depth_max_m=4.5 range4.0=points.depth_max_m=4.0 \
+  stride3=points.detect_stride=3 --json "$OUT/settings.json" | tee "$OUT/settings.md"
+python benchmarks/compare_configs.py --preset all --repeat 2 --mount default= \
+  range4.0=points.depth_max_m=4.0 --json "$OUT/settings_mount.json" | tee "$OUT/settings_mount.md"
+load "after the settings comparisons"
 echo "results in $OUT/"
