@@ -401,6 +401,43 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
     assert sum(n > 500 for n in sizes) >= 20  # most planes are in view
 
 
+def test_gather_gives_the_sample_thresholds(frame):
+    """The compiled gather's thresholds and their median are ``_sample_thresholds``' of the
+    samples it gathered, bit for bit (no-return samples included)."""
+    from palletpose.config import FaceConfig, PointsConfig
+    from palletpose.core import detector as D
+    from palletpose.core.band import level_frame
+    from palletpose.core.floor import floor_from_mount
+    from palletpose.core.points import prepare_frame
+    from palletpose.core.roi import FrameCache, gather_evidence
+    from palletpose.core.template import FaceFrame
+
+    df = frame.to_depth_frame(mount=True)
+    depth = df.depth.copy()
+    depth[::7, ::5] = 0.0  # no-return pixels: they take the others' median
+    df.depth = depth
+    prep = prepare_frame(df, PointsConfig())
+    lf = level_frame(floor_from_mount(prep.T_base_input), prep.forward)
+    cache = FrameCache(prep, lf)
+    vp = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
+    rng = np.random.default_rng(16)
+    cfg = FaceConfig()
+    seen_missing = 0
+    for trial in range(30):
+        yaw = np.radians(rng.uniform(-50, 50))
+        normal = np.array([-np.cos(yaw), -np.sin(yaw)])
+        origin = vp[:2] + rng.uniform(1.0, 4.0) * -normal
+        face = FaceFrame(normal, float(-normal @ origin), origin, 0.0)
+        ev = gather_evidence(cache, face, vp, -0.8, 0.8, 0.2, 1, thresholds_of=cfg)
+        assert ev.thresholds is not None
+        t, t_med = ev.thresholds
+        want_t, want_med = D._sample_thresholds(ev, cfg)
+        assert np.array_equal(t, want_t) and t_med == want_med, trial
+        seen_missing += int(ev.missing.sum())
+        assert gather_evidence(cache, face, vp, -0.8, 0.8, 0.2, 1).thresholds is None
+    assert seen_missing > 0
+
+
 @pytest.mark.parametrize("refs", [(0.0,), (0.0, 0.15)])
 @pytest.mark.parametrize("scalar", [float, np.float64])  # FloorNoise keeps plain floats
 def test_band_choice_matches_numpy(monkeypatch, refs, scalar):

@@ -577,10 +577,15 @@ if HAVE_NUMBA:
         s_lo,
         s_hi,
         h_max,
+        inlier_m,
+        quad,
+        t_max,
     ):  # pragma: no cover - compiled
         """ROI pixels (every ``stride``-th row and column) whose rays cross the face plane
         within [s_lo, s_hi] × [-0.02, h_max]: crossing (s, h), signed distance, range, level
-        coordinates, and no-return flag. Row r is scanned over columns
+        coordinates, and no-return flag; and, as ``face_thresholds`` gives them from the
+        ranges, each sample's inlier threshold and their median (in the same pass: the
+        samples are not read again). Row r is scanned over columns
         [row_lo[r - r0], row_hi[r - r0]) only (bounds that hold every such pixel). Slopes as
         ``band_select`` takes them."""
         sx = rx.shape[0] > 1
@@ -592,6 +597,9 @@ if HAVE_NUMBA:
         g_out = np.empty(cap, np.float32)
         lv_out = np.empty((cap, 3), np.float32)
         miss = np.empty(cap, np.bool_)
+        t_out = np.empty(cap)
+        valid = np.empty(cap)
+        nv = 0
         f_o = vp[0] * fn[0] + vp[1] * fn[1] + foff
         # The constants as locals: read through the arrays, they would be loaded again after
         # every store to the outputs (which the compiler cannot tell apart from them).
@@ -636,8 +644,29 @@ if HAVE_NUMBA:
                 lv_out[n, 1] = lb
                 lv_out[n, 2] = lh
                 miss[n] = missing
+                rr = np.float64(g_out[n])  # the stored float32 range, as face_thresholds reads it
+                t = min(max(inlier_m + quad * rr * rr, inlier_m), t_max)
+                t_out[n] = t
+                valid[nv] = t
+                nv += not missing
                 n += 1
-        return s_out[:n], h_out[:n], d_out[:n], g_out[:n], lv_out[:n], miss[:n]
+        t_med = 0.02
+        if n > 0:
+            t_med = _median_scratch(valid[:nv]) if nv > 0 else 0.0
+            if nv < n:
+                for i in range(n):
+                    if miss[i]:
+                        t_out[i] = t_med
+        return (
+            s_out[:n],
+            h_out[:n],
+            d_out[:n],
+            g_out[:n],
+            lv_out[:n],
+            miss[:n],
+            t_out[:n],
+            t_med,
+        )
 
     @njit
     def _floor_lsq(pts, mask, w, up):  # pragma: no cover - compiled

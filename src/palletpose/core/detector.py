@@ -388,10 +388,14 @@ class PalletDetector:
                 cfg.face.inlier_m, cfg.face.inlier_max_m
             )
             stride = _evidence_stride(cache.frame, inlier_cent, vp_level, tc, near_bound)
-            ev = gather_evidence(cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX, stride)
+            ev = gather_evidence(
+                cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX, stride, thresholds_of=cfg.face
+            )
             # No-return pixels sit far along their rays: their range says nothing, and they
             # take the median threshold of the others.
-            t_model, t_med = _sample_thresholds(ev, cfg.face)
+            t_model, t_med = (
+                ev.thresholds if ev.thresholds is not None else _sample_thresholds(ev, cfg.face)
+            )
             # The RANSAC plane comes from 2 cm voxels: polish it on the full-resolution samples
             # low on the face before classifying against a noise-sized band.
             face, sigma = polish_plane(

@@ -8,6 +8,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from palletpose.config import FaceConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.band import LevelFrame
 from palletpose.core.points import PreparedFrame
@@ -78,9 +79,13 @@ def gather_evidence(
     s_hi: float,
     h_max: float,
     stride: int = 1,
+    thresholds_of: FaceConfig | None = None,
 ) -> Evidence:
     """Ray samples whose crossings fall in [s_lo, s_hi] × [0, h_max] of the face; of a depth
-    image, the pixels of every ``stride``-th row and column."""
+    image, the pixels of every ``stride``-th row and column. With ``thresholds_of``, the
+    compiled gather of a depth image also gives each sample's inlier threshold under that
+    config and their median (``Evidence.thresholds``, as ``detector._sample_thresholds``
+    computes them) in the same pass; elsewhere they are left to the caller."""
     frame, lf = cache.frame, cache.lf
     if frame.organized:
         assert frame.depth is not None and frame.rays is not None
@@ -105,7 +110,8 @@ def gather_evidence(
                 row_hi = np.full(r1 - r0, c1, np.int64)
             M = lf.columns
             rx, ry = frame.slopes()
-            s, h, d, g, lv, miss = _k.gather_crossings(
+            fc = thresholds_of
+            s, h, d, g, lv, miss, t, t_med = _k.gather_crossings(
                 frame.depth,
                 rx,
                 ry,
@@ -128,8 +134,11 @@ def gather_evidence(
                 float(s_lo),
                 float(s_hi),
                 float(h_max),
+                float(fc.inlier_m) if fc is not None else 0.0,
+                float(fc.inlier_quadratic) if fc is not None else 0.0,
+                float(fc.inlier_max_m) if fc is not None else 0.0,
             )
-            return Evidence(s, h, d, g, lv, miss)
+            return Evidence(s, h, d, g, lv, miss, None if fc is None else (t, float(t_med)))
         z = frame.depth[r0:r1:stride, c0:c1:stride].ravel()
         ray = frame.rays[r0:r1:stride, c0:c1:stride].reshape(-1, 2)
         missing = z <= 0

@@ -82,6 +82,9 @@ class Evidence:
     # Pixels with no return, placed far along their rays: they only ever count as weak
     # evidence that the ray passed through (a pocket into darkness, open space behind).
     missing: NDArray[np.bool_] | None = None
+    # Each sample's inlier threshold and their median, when the gather computed them too
+    # (``gather_evidence(..., thresholds_of=...)``); not carried by subsets and recrossings.
+    thresholds: tuple[NDArray[np.float64], float] | None = None
 
     def subset(self, mask: NDArray[np.bool_]) -> Evidence:
         return Evidence(
