@@ -145,14 +145,19 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
     cfg = FloorConfig()
     pts = F._sample_floor_points(prep, cfg, np.random.default_rng(4))
     got = []
-    seeds = []
-    real = F._refine_floor
+    seeds: list[float] = []  # the seeds' offsets: compiled path, then numpy's
+    real_pick, real_refine = K.floor_refine_pick, F._refine_floor
 
-    def spy(*a, **kw):
+    def spy_pick(*a):  # the compiled path refines its seeds inside one call
+        seeds.extend(float(a[4][k]) for k in a[5])
+        return real_pick(*a)
+
+    def spy_refine(*a, **kw):
         seeds.append(float(a[4]))
-        return real(*a, **kw)
+        return real_refine(*a, **kw)
 
-    monkeypatch.setattr(F, "_refine_floor", spy)
+    monkeypatch.setattr(K, "floor_refine_pick", spy_pick)
+    monkeypatch.setattr(F, "_refine_floor", spy_refine)
     for numba in (True, False):
         monkeypatch.setattr(K, "HAVE_NUMBA", numba)
         got.append(F._fit_floor(pts, prep.up_prior, prep.viewpoint, cfg, np.random.default_rng(9)))
@@ -161,6 +166,26 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
     assert np.allclose(na, nb, atol=1e-12) and abs(oa - ob) < 1e-12
     assert np.array_equal(ma, mb)
     assert abs(fa.c0 - fb.c0) < 1e-12 and abs(fa.c2 - fb.c2) < 1e-12
+
+
+def test_floor_lowest_prefers_a_parallel_plane_clearly_below():
+    # Heights above the planes seen from the viewpoint: off + n·vp. Hypothesis 0 (the best)
+    # is a deck 0.10 m above the floor; 1 the floor, parallel, with 70 % of the inliers.
+    up = np.array([0.0, 0.0, 1.0])
+    tilt = np.array([np.sin(np.radians(3.0)), 0.0, np.cos(np.radians(3.0))])
+    vp = np.array([0.0, 0.0, 1.0])
+    cos2 = float(np.cos(np.radians(2.0)))
+
+    def pick(normals, offsets, counts, best=0):
+        n = np.ascontiguousarray(normals, dtype=np.float64)
+        return K.floor_lowest(n, np.asarray(offsets, float), np.asarray(counts), best, vp, cos2)
+
+    assert pick([up, up], [-0.10, 0.0], [1000, 700]) == 1
+    assert pick([up, up], [-0.10, 0.0], [1000, 500]) == 0  # too few inliers
+    assert pick([up, tilt], [-0.10, 0.0], [1000, 900]) == 0  # not parallel (3 deg)
+    assert pick([up, up], [-0.04, 0.0], [1000, 900]) == 0  # only 4 cm lower
+    # the lowest of several, the first of equals
+    assert pick([up, up, up, up], [-0.2, 0.0, -0.1, 0.0], [900, 800, 900, 800]) == 1
 
 
 def test_floor_scores_sum_as_numpy():

@@ -6,24 +6,27 @@ compares them). Set ``PALLETPOSE_NO_NUMBA=1`` to force the fallback (for compari
 debugging). Kernels are compiled on first use and cached on disk by numba (``cache=True``).
 
 By stage: points ``count_valid``, ``lattice_above``, ``lattice_median``; floor
-``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``, ``msac_costs``,
-``floor_seeds``, ``refine_floor``, ``floor_scores``, ``floor_final_noise``,
+``lattice_pixels``, ``pixel_points``, ``floor_ranges``, ``floor_by_range``,
+``floor_hypotheses``, ``msac_costs``, ``floor_lowest``, ``floor_seeds``,
+``floor_refine_pick`` (``refine_floor``, ``floor_scores``, ``floor_final_noise``),
 ``floor_noise_about``; band ``band_select`` (rows out of the band's reach skipped),
 ``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
 ``cluster_cells``; outliers ``face_voxels`` (``sor_keep_low``, ``knn_mean_distances``); face
 RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``,
-``face_voxel_span``; evidence ``quad_row_bounds``, ``gather_crossings``, ``face_thresholds``,
-``polish_face`` (``em_face_line``), ``ray_crossings``, ``evidence_grid``, ``widest_opening``,
-``widest_band_gap``; template ``grid_integrals``, ``score_templates`` (``template_scores``,
-``rank_peaks``), ``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``; pose
+``face_voxel_span``; evidence ``quad_row_bounds``, ``gather_crossings`` (with the samples'
+thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``),
+``ray_crossings``, ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template
+``grid_integrals``, ``score_templates`` (``template_scores``, ``rank_peaks``),
+``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``; pose
 ``refit_columns``, ``lateral_sse``, ``fine_profile``, ``outer_edge``, ``face_shares``; and
-``median``, ``median_at`` (a quickselect with branch-free partitions, from 256 values between
-two pivots of a sample, which every kernel's median uses) and ``column_means32`` (rejection
-centres). Sums that must match numpy's follow its order (pairwise along a contiguous axis,
-row by row along axis 0); numba raises on a scalar division by zero where numpy gives NaN,
-so such divisions are guarded. The depth is read as given (no sanitized copy): every pass
-over it takes a value outside (0, inf) as no measurement. Ray slopes come as ``rx`` (1×W, or
-H×W with distortion) and ``ry`` (H×1, or H×W), indexed ``rx[r or 0, c]``, ``ry[r, c or 0]``.
+``median``, ``median_at`` (a quickselect with branch-free partitions, from 256 values
+between two pivots of a sample, which every kernel's median uses) and ``column_means32``
+(rejection centres). Sums that must match numpy's follow its order (pairwise along a
+contiguous axis, row by row along axis 0); numba raises on a scalar division by zero where
+numpy gives NaN, so such divisions are guarded. The depth is read as given (no sanitized
+copy): every pass over it takes a value outside (0, inf) as no measurement. Ray slopes come
+as ``rx`` (1×W, or H×W with distortion) and ``ry`` (H×1, or H×W), indexed ``rx[r or 0, c]``,
+``ry[r, c or 0]``.
 """
 
 from __future__ import annotations
@@ -54,8 +57,11 @@ __all__ = [
     "fine_profile",
     "floor_by_range",
     "floor_final_noise",
+    "floor_hypotheses",
+    "floor_lowest",
     "floor_noise_about",
     "floor_ranges",
+    "floor_refine_pick",
     "floor_scores",
     "floor_seeds",
     "gather_crossings",
@@ -856,6 +862,107 @@ if HAVE_NUMBA:
                 seeds[m] = k
                 m += 1
         return seeds[:m]
+
+    @njit
+    def floor_hypotheses(pts, idx, up, cos_min):  # pragma: no cover - compiled
+        """``floor._fit_floor``'s plane hypotheses through the point triples ``idx``: unit
+        normals turned to ``up`` (numpy's cross products and norms), those tilted less than
+        ``cos_min`` allows, and each one's first point (its offset is numpy's, by the caller)."""
+        K = idx.shape[0]
+        nrm = np.empty((K, 3))
+        anchor = np.empty((K, 3))
+        u0, u1, u2 = up[0], up[1], up[2]
+        m = 0
+        for k in range(K):
+            i, j, q = idx[k, 0], idx[k, 1], idx[k, 2]
+            a0, a1, a2 = pts[i, 0], pts[i, 1], pts[i, 2]
+            b0, b1, b2 = pts[j, 0] - a0, pts[j, 1] - a1, pts[j, 2] - a2
+            c0, c1, c2 = pts[q, 0] - a0, pts[q, 1] - a1, pts[q, 2] - a2
+            x = b1 * c2 - b2 * c1
+            y = b2 * c0 - b0 * c2
+            z = b0 * c1 - b1 * c0
+            norm = np.sqrt(x * x + y * y + z * z)
+            if not norm > 1e-9:
+                continue
+            x /= norm
+            y /= norm
+            z /= norm
+            if x * u0 + y * u1 + z * u2 < 0:
+                x *= -1.0
+                y *= -1.0
+                z *= -1.0
+            if not x * u0 + y * u1 + z * u2 >= cos_min:
+                continue
+            nrm[m, 0], nrm[m, 1], nrm[m, 2] = x, y, z
+            anchor[m, 0], anchor[m, 1], anchor[m, 2] = a0, a1, a2
+            m += 1
+        return nrm[:m], anchor[:m]
+
+    @njit
+    def floor_lowest(n, off, counts, best, vp, cos_par):  # pragma: no cover - compiled
+        """``floor._fit_floor``'s check of the best hypothesis: a parallel one (cosine
+        ``cos_par``) with 60 % of its inliers and more than 5 cm lower replaces it."""
+        b0, b1, b2 = n[best, 0], n[best, 1], n[best, 2]
+        lowest = best
+        h_low = off[best] + (b0 * vp[0] + b1 * vp[1] + b2 * vp[2])
+        h_best = h_low
+        for k in range(len(off)):
+            if counts[k] >= 0.6 * counts[best] and (
+                n[k, 0] * b0 + n[k, 1] * b1 + n[k, 2] * b2 >= cos_par
+            ):
+                h = off[k] + (n[k, 0] * vp[0] + n[k, 1] * vp[1] + n[k, 2] * vp[2])
+                if h > h_low or (h == h_low and k < lowest):
+                    lowest = k
+                    h_low = h
+        return lowest if h_low > h_best + 0.05 else best
+
+    @njit
+    def floor_refine_pick(
+        pts, rng, thresh, n, off, seeds, up, vp, cos_par, order
+    ):  # pragma: no cover - compiled
+        """``floor._fit_floor`` from its seeds on: each seed refined (``refine_floor``), the
+        refined planes scored by the first one's noise model (``floor_scores``), the best
+        taken unless a parallel, well-supported plane lies more than 5 cm below it, and the
+        noise about the winner; its inlier mask back in the points' own ``order``."""
+        S = len(seeds)
+        N = pts.shape[0]
+        normals = np.empty((S, 3))
+        offsets = np.empty(S)
+        masks = np.empty((S, N), np.bool_)
+        c0 = 0.0
+        c2 = 0.0
+        for t in range(S):
+            k = seeds[t]
+            nn, oo, mask, a0, a2, _, _ = refine_floor(
+                pts, rng, thresh, n[k].copy(), off[k], up, False
+            )
+            normals[t] = nn
+            offsets[t] = oo
+            masks[t] = mask
+            if t == 0:
+                c0 = a0
+                c2 = a2
+        scores = floor_scores(pts, rng, c0, c2, normals, offsets)
+        pick = np.argmax(scores)
+        for k in range(S):
+            hk = offsets[k] + (
+                normals[k, 0] * vp[0] + normals[k, 1] * vp[1] + normals[k, 2] * vp[2]
+            )
+            hp = offsets[pick] + (
+                normals[pick, 0] * vp[0] + normals[pick, 1] * vp[1] + normals[pick, 2] * vp[2]
+            )
+            par = (
+                normals[k, 0] * normals[pick, 0]
+                + normals[k, 1] * normals[pick, 1]
+                + normals[k, 2] * normals[pick, 2]
+            )
+            if hk > hp + 0.05 and par >= cos_par and scores[k] >= 0.3 * scores[pick]:
+                pick = k
+        f0, f2 = floor_final_noise(pts, rng, masks[pick], normals[pick], offsets[pick])
+        out = np.zeros(N, np.bool_)
+        for i in range(N):
+            out[order[i]] = masks[pick, i]
+        return normals[pick].copy(), offsets[pick], out, f0, f2
 
     @njit
     def floor_scores(pts, rng, c0, c2, normals, offsets):  # pragma: no cover - compiled

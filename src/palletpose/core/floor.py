@@ -36,6 +36,7 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 _COS_HALF_DEG = float(np.cos(np.radians(0.5)))  # refinement seeds differ by more in tilt
+_COS_2_DEG = float(np.cos(np.radians(2.0)))  # a plane this parallel to the best may replace it
 
 
 class FloorFitError(RuntimeError):
@@ -194,6 +195,8 @@ def _fit_floor(
     (rng_pts, thresh), by_range = _ranged(pts, viewpoint, config)
     K = config.iterations
     idx = rng.integers(0, n_pts, size=(K, 3))
+    if _k.HAVE_NUMBA:
+        return _fit_floor_compiled(pts, idx, thresh, by_range, up_prior, viewpoint, config)
     a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
     n = cross3(b - a, c - a)  # np.cross's value, without its set-up cost
     norm = np.linalg.norm(n, axis=1)
@@ -210,14 +213,9 @@ def _fit_floor(
     off = -np.einsum("ij,ij->i", n, a)
     # MSAC: a truncated quadratic cost prefers the plane that fits its inliers tightly, so a
     # slightly tilted plane that also grazes object bases cannot outvote the floor.
-    if _k.HAVE_NUMBA:
-        cost, counts = _k.msac_costs(
-            np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(n), off, thresh
-        )
-    else:
-        dist = np.abs(pts @ n.T + off)  # N×K
-        counts = (dist <= thresh[:, None]).sum(axis=0)
-        cost = np.minimum(dist**2, (thresh**2)[:, None]).sum(axis=0)
+    dist = np.abs(pts @ n.T + off)  # N×K
+    counts = (dist <= thresh[:, None]).sum(axis=0)
+    cost = np.minimum(dist**2, (thresh**2)[:, None]).sum(axis=0)
     best = int(np.argmin(cost))
     if counts[best] < config.min_inliers:
         raise FloorFitError(
@@ -226,63 +224,73 @@ def _fit_floor(
     # A deck or plate seen from above can outvote the floor: prefer a well-supported plane
     # parallel to the best one and clearly below it.
     height = off + n @ viewpoint  # the viewpoint's height above each plane
-    parallel = n @ n[best] >= np.cos(np.radians(2.0))
+    parallel = n @ n[best] >= _COS_2_DEG
     strong = np.flatnonzero((counts >= 0.6 * counts[best]) & parallel)
     lowest = strong[np.argmax(height[strong])]
     if height[lowest] > height[best] + 0.05:
         best = int(lowest)
     # Refine the best few distinct hypotheses; their local optima can differ on a noisy or
     # cluttered floor, so the winner is chosen after refinement, by a common noise model.
-    if _k.HAVE_NUMBA:
-        seeds = _k.floor_seeds(n, off, np.argsort(cost), best, 3, _COS_HALF_DEG, 0.01).tolist()
-    else:
-        order = [best] + [int(k) for k in np.argsort(cost) if k != best]
-        seeds = []
-        for k in order:
-            if len(seeds) == 3:
-                break
-            if all(n[k] @ n[j] < _COS_HALF_DEG or abs(off[k] - off[j]) > 0.01 for j in seeds):
-                seeds.append(k)
+    order = [best] + [int(k) for k in np.argsort(cost) if k != best]
+    seeds: list[int] = []
+    for k in order:
+        if len(seeds) == 3:
+            break
+        if all(n[k] @ n[j] < _COS_HALF_DEG or abs(off[k] - off[j]) > 0.01 for j in seeds):
+            seeds.append(k)
     # Refinement works on the points in range order: no sort per iteration.
     order_r, pts_r, rng_r, thr_r = by_range
-    # The noise about the final plane is wanted of the winner only.
-    refined = [
-        _refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior, final=False)
-        for k in seeds
-    ]
+    refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
     pts, rng_pts = pts_r, rng_r
     noise0 = refined[0][3]
-    if _k.HAVE_NUMBA:
-        scores = _k.floor_scores(
-            pts,
-            rng_pts,
-            noise0.c0,
-            noise0.c2,
-            np.array([r[0] for r in refined]),
-            np.array([r[1] for r in refined]),
-        ).tolist()
-    else:
-        sig = noise0.sigma(rng_pts)
-        band = 0.004 + 3.0 * np.asarray(sig)
-        w = 1.0 / (np.asarray(sig) + 0.002) ** 2
-        scores = [float(w[np.abs(pts @ nn + oo) <= band].sum()) for nn, oo, *_ in refined]
+    sig = noise0.sigma(rng_pts)
+    band = 0.004 + 3.0 * np.asarray(sig)
+    w = 1.0 / (np.asarray(sig) + 0.002) ** 2
+    scores = [float(w[np.abs(pts @ nn + oo) <= band].sum()) for nn, oo, *_ in refined]
     pick = int(np.argmax(scores))
     # As above: a parallel, well-supported plane clearly below the winner is the floor.
     for k, (nn, oo, *_) in enumerate(refined):
         lower = (oo + nn @ viewpoint) > (refined[pick][1] + refined[pick][0] @ viewpoint) + 0.05
-        if (
-            lower
-            and nn @ refined[pick][0] >= np.cos(np.radians(2.0))
-            and scores[k] >= 0.3 * scores[pick]
-        ):
+        if lower and nn @ refined[pick][0] >= _COS_2_DEG and scores[k] >= 0.3 * scores[pick]:
             pick = k
     normal, offset, mask_r, _, final_noise = refined[pick]
-    if final_noise is None:
-        c0, c2 = _k.floor_final_noise(pts_r, rng_r, mask_r, normal, offset)
-        final_noise = FloorNoise(float(c0), float(c2))
+    assert final_noise is not None  # the numpy refinement always measures it
     mask = np.zeros(n_pts, dtype=bool)
     mask[order_r] = mask_r
     return normal, offset, mask, final_noise
+
+
+def _fit_floor_compiled(
+    pts: NDArray,
+    idx: NDArray[np.int64],
+    thresh: NDArray,
+    by_range: tuple[NDArray, NDArray, NDArray, NDArray],
+    up_prior: F64,
+    viewpoint: F64,
+    config: FloorConfig,
+) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
+    """:func:`_fit_floor` after its draw, in three compiled calls around the two numpy steps
+    whose rounding the compiled code does not share (the offsets' einsum, the cost order)."""
+    up = np.asarray(up_prior, dtype=np.float64)
+    vp = np.asarray(viewpoint, dtype=np.float64)
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    n, a = _k.floor_hypotheses(pts, idx, up, float(np.cos(np.radians(config.max_tilt_deg))))
+    if not len(n):
+        raise FloorFitError("no near-horizontal plane among the floor hypotheses")
+    off = -np.einsum("ij,ij->i", n, a)
+    cost, counts = _k.msac_costs(pts, n, off, thresh)
+    best = int(np.argmin(cost))
+    if counts[best] < config.min_inliers:
+        raise FloorFitError(
+            f"best floor plane has {int(counts[best])} inliers (need {config.min_inliers})"
+        )
+    best = _k.floor_lowest(n, off, counts, best, vp, _COS_2_DEG)
+    seeds = _k.floor_seeds(n, off, np.argsort(cost), best, 3, _COS_HALF_DEG, 0.01)
+    order_r, pts_r, rng_r, thr_r = by_range
+    normal, offset, mask, c0, c2 = _k.floor_refine_pick(
+        pts_r, rng_r, thr_r, n, off, seeds, up, vp, _COS_2_DEG, order_r
+    )
+    return normal, float(offset), mask, FloorNoise(float(c0), float(c2))
 
 
 def _refine_floor(
