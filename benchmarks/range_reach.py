@@ -5,7 +5,8 @@
 
 Per distance, 36 frames: EPAL and ISO 1200×1000, both faces, yaw −20 / 0 / +20°, camera
 0.15 m (level), 0.5 m (pitched 5°) and 1 m (10°) high, 0.1 m to the side, the sensor's noise
-model, floor fitted. A detection counts when its face centre is within 0.15 m of the true one.
+model, floor fitted. Detections are matched to the truth as the benchmark matches them (one to
+one, centre within 0.15 m, normal within 15°).
 The figures behind ``docs/detector.md``'s "Settings that trade range or recall for speed": the
 range the default ``points.depth_max_m`` keeps within reach.
 """
@@ -18,6 +19,7 @@ import sys
 import numpy as np
 
 from palletpose import PalletDetector
+from palletpose.bench import BenchFrame, score_detections
 from palletpose.config import DetectorConfig
 from palletpose.sim import PlacedPallet, Scene, camera_pose, get_sensor, make_frame, noise_from_name
 
@@ -42,28 +44,23 @@ def reach(
     det = PalletDetector(config)
     out = []
     for dist in distances:
-        found, n, errs = 0, 0, []
+        frames, results = [], []
         for ptype, face in _FACES:
             for yaw in _YAWS:
                 for cam_h, pitch in _CAMERAS:
                     pallet = PlacedPallet.facing(ptype, face, dist, 0.1, np.radians(yaw))
                     T = camera_pose(0.0, 0.0, cam_h, 0.0, np.radians(pitch))
-                    frame = make_frame(
-                        Scene(pallets=[pallet]), T, sensor, noise, np.random.default_rng([n, 7])
-                    )
-                    n += 1
-                    truth = np.asarray(frame.gt[0]["face_center"])
-                    r = det.detect(frame.to_depth_frame(mount=False))
-                    d = [float(np.linalg.norm(x.face_center - truth)) for x in r.detections]
-                    if d and min(d) < 0.15:
-                        found += 1
-                        errs.append(1000.0 * min(d))
+                    rng = np.random.default_rng([len(frames), 7])
+                    sim = make_frame(Scene(pallets=[pallet]), T, sensor, noise, rng)
+                    frames.append(BenchFrame(sim.to_depth_frame(mount=False), sim.gt, {}))
+                    results.append(det.detect(frames[-1].depth))
+        acc = score_detections(frames, results)  # the benchmark's one-to-one matching
         out.append(
             {
                 "distance_m": dist,
-                "frames": n,
-                "found": found,
-                "center_error_mm_median": float(np.median(errs)) if errs else float("nan"),
+                "frames": len(frames),
+                "found": acc["true_positives"],
+                "center_error_mm_median": acc["center_error_mm_median"],
             }
         )
     return out

@@ -559,6 +559,11 @@ if HAVE_NUMBA:
                     break
         return n_col, n_on, n_pk, n_behind
 
+    @njit_inline
+    def _face_threshold(r, inlier_m, quad, t_max):  # pragma: no cover - compiled
+        """``face_plane.face_threshold`` of one range ``r`` (float64)."""
+        return min(max(inlier_m + quad * r * r, inlier_m), t_max)
+
     @njit
     def gather_crossings(
         depth,
@@ -650,8 +655,8 @@ if HAVE_NUMBA:
                 lv_out[n, 1] = lb
                 lv_out[n, 2] = lh
                 miss[n] = missing
-                rr = np.float64(g_out[n])  # the stored float32 range, as face_thresholds reads it
-                t = min(max(inlier_m + quad * rr * rr, inlier_m), t_max)
+                # the stored float32 range, as face_thresholds reads it
+                t = _face_threshold(np.float64(g_out[n]), inlier_m, quad, t_max)
                 t_out[n] = t
                 valid[nv] = t
                 nv += not missing
@@ -1692,8 +1697,7 @@ if HAVE_NUMBA:
         valid = np.empty(N)
         nv = 0
         for i in range(N):
-            r = np.float64(rng[i])
-            t[i] = min(max(inlier_m + quad * r * r, inlier_m), t_max)
+            t[i] = _face_threshold(np.float64(rng[i]), inlier_m, quad, t_max)
             if not missing[i]:
                 valid[nv] = t[i]
                 nv += 1

@@ -254,7 +254,6 @@ def _fit_floor(
         if lower and nn @ refined[pick][0] >= _COS_2_DEG and scores[k] >= 0.3 * scores[pick]:
             pick = k
     normal, offset, mask_r, _, final_noise = refined[pick]
-    assert final_noise is not None  # the numpy refinement always measures it
     mask = np.zeros(n_pts, dtype=bool)
     mask[order_r] = mask_r
     return normal, offset, mask, final_noise
@@ -300,11 +299,9 @@ def _refine_floor(
     n0: F64,
     off0: float,
     up_prior: F64,
-    final: bool = True,
-) -> tuple[F64, float, NDArray[np.bool_], FloorNoise, FloorNoise | None]:
+) -> tuple[F64, float, NDArray[np.bool_], FloorNoise, FloorNoise]:
     """Iteratively reweighted refit of one hypothesis; ``pts`` sorted by range ``rng_pts``.
-    Returns (normal, offset, inliers, the noise that set them, the noise about the result);
-    compiled, the last is None unless ``final`` (``_k.floor_final_noise`` gives it)."""
+    Returns (normal, offset, inliers, the noise that set them, the noise about the result)."""
     if _k.HAVE_NUMBA:
         normal, offset, mask, c0, c2, f0, f2 = _k.refine_floor(
             pts,
@@ -313,14 +310,14 @@ def _refine_floor(
             np.asarray(n0, dtype=np.float64),
             off0,
             up_prior.astype(float),
-            final,
+            True,
         )
         return (
             normal,
             float(offset),
             mask,
             FloorNoise(float(c0), float(c2)),
-            FloorNoise(float(f0), float(f2)) if final else None,
+            FloorNoise(float(f0), float(f2)),
         )
     mask = np.abs(pts @ n0 + off0) <= thresh
     weights = np.ones(len(pts))
