@@ -22,7 +22,11 @@ thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``
 ``median``, ``median_at`` (a quickselect with branch-free partitions, from 256 values
 between two pivots of a sample, which every kernel's median uses) and ``column_means32``
 (rejection centres). Sums that must match numpy's follow its order (pairwise along a
-contiguous axis, row by row along axis 0); numba raises on a scalar division by zero where
+contiguous axis, row by row along axis 0). The hottest per-sample loops are written to
+vectorize (``njit_vec``, ``njit_exact_vec``): branch-free, over contiguous arrays, and without
+numba's division check; the EM rounds (``_em_sums``) also reassociate their sums and take a
+polynomial exponential, so their results differ from numpy's in the last bits (~1e-14 m on
+the poses; the tests compare to 1e-12). numba raises on a scalar division by zero where
 numpy gives NaN, so such divisions are guarded. The depth is read as given (no sanitized
 copy): every pass over it takes a value outside (0, inf) as no measurement. Ray slopes come
 as ``rx`` (1×W, or H×W with distortion) and ``ry`` (H×1, or H×W), indexed ``rx[r or 0, c]``,
@@ -106,6 +110,17 @@ if HAVE_NUMBA:
     njit = numba.njit(cache=True, nogil=True, fastmath=False)
     # Small helpers whose call would cost more than their body on the hottest loops.
     njit_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
+    # Loops written to vectorize: sums may be reassociated and products fused, and a float
+    # division by zero gives inf/NaN instead of raising (the check alone keeps a loop scalar).
+    # Their values differ from numpy's in the last bits only (see the tests' tolerances).
+    _VEC_FLAGS = {"reassoc", "contract", "arcp", "nsz"}
+    njit_vec = numba.njit(cache=True, nogil=True, fastmath=_VEC_FLAGS, error_model="numpy")
+    # Branch-free loops whose arithmetic must stay as written (no fused or reordered
+    # operations): only the division check goes, so their values are the scalar loop's.
+    njit_exact_vec = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+    njit_vec_inline = numba.njit(
+        cache=True, nogil=True, fastmath=_VEC_FLAGS, error_model="numpy", inline="always"
+    )
 
     @njit
     def _select_scratch(a, k):  # pragma: no cover - compiled
@@ -564,6 +579,84 @@ if HAVE_NUMBA:
         """``face_plane.face_threshold`` of one range ``r`` (float64)."""
         return min(max(inlier_m + quad * r * r, inlier_m), t_max)
 
+    @njit_exact_vec
+    def _gather_row(
+        drow,
+        xrow,
+        yrow,
+        y0,
+        sy,
+        M,
+        offset,
+        far,
+        f_o,
+        vp,
+        fn,
+        foff,
+        origin,
+        lat,
+        ref,
+        s_lo,
+        s_hi,
+        h_max,
+        inlier_m,
+        quad,
+        t_max,
+        rs,
+        rh,
+        rd,
+        rg,
+        rt,
+        ra,
+        rb,
+        rl,
+        rm,
+        rk,
+    ):  # pragma: no cover - compiled
+        """``gather_crossings``'s values for the lattice pixels of one row (depth ``drow``,
+        slopes ``xrow`` and ``yrow``, or ``y0`` for the whole row unless ``sy``), with ``rk``
+        marking those whose rays cross the face within its bounds; the same arithmetic as a
+        pixel at a time (no fused or reordered operations)."""
+        # The constants as locals: read through the arrays, they would be loaded again after
+        # every store to the outputs (which the compiler cannot tell apart from them).
+        m00, m01, m02 = M[0, 0], M[0, 1], M[0, 2]
+        m10, m11, m12 = M[1, 0], M[1, 1], M[1, 2]
+        m20, m21, m22 = M[2, 0], M[2, 1], M[2, 2]
+        n0, n1 = fn[0], fn[1]
+        v0, v1, v2 = vp[0], vp[1], vp[2]
+        g0, g1 = origin[0], origin[1]
+        t0, t1 = lat[0], lat[1]
+        for j in range(len(drow)):
+            z = drow[j]
+            # NaN, inf, <= 0: no measurement (without branches: the loop vectorizes)
+            missing = (z <= 0) | (z != z) | (z == np.inf)
+            zz = far if missing else np.float64(z)
+            x = xrow[j] * zz
+            y = (yrow[j] if sy else y0) * zz
+            la = x * m00 + y * m10 + zz * m20
+            lb = x * m01 + y * m11 + zz * m21
+            lh = x * m02 + y * m12 + zz * m22 + offset
+            f_q = la * n0 + lb * n1 + foff
+            den = f_o - f_q
+            lam = f_o / den  # inf or NaN where den is 0: such pixels are dropped below
+            ca = v0 + lam * (la - v0) - g0
+            cb = v1 + lam * (lb - v1) - g1
+            s = ca * t0 + cb * t1
+            h = v2 + lam * (lh - v2) - ref
+            out = (s < s_lo) | (s > s_hi) | (h < -0.02) | (h > h_max)
+            rk[j] = (den > 1e-6) & (~out)
+            rs[j] = s
+            rh[j] = h
+            rd[j] = f_q
+            g = np.float32(np.sqrt(x * x + y * y + zz * zz))
+            rg[j] = g
+            # the stored float32 range, as face_thresholds reads it
+            rt[j] = _face_threshold(np.float64(g), inlier_m, quad, t_max)
+            ra[j] = la
+            rb[j] = lb
+            rl[j] = lh
+            rm[j] = missing
+
     @njit
     def gather_crossings(
         depth,
@@ -612,54 +705,115 @@ if HAVE_NUMBA:
         valid = np.empty(cap)
         nv = 0
         f_o = vp[0] * fn[0] + vp[1] * fn[1] + foff
-        # The constants as locals: read through the arrays, they would be loaded again after
-        # every store to the outputs (which the compiler cannot tell apart from them).
-        m00, m01, m02 = M[0, 0], M[0, 1], M[0, 2]
-        m10, m11, m12 = M[1, 0], M[1, 1], M[1, 2]
-        m20, m21, m22 = M[2, 0], M[2, 1], M[2, 2]
-        n0, n1 = fn[0], fn[1]
-        v0, v1, v2 = vp[0], vp[1], vp[2]
-        g0, g1 = origin[0], origin[1]
-        t0, t1 = lat[0], lat[1]
+        # One row's values, computed for every lattice pixel of its span by a loop without
+        # branches (so that it vectorizes), then the pixels that cross the face taken in order.
+        W = (c1 - c0 + stride - 1) // stride + 1
+        rs = np.empty(W, np.float32)
+        rh = np.empty(W, np.float32)
+        rd = np.empty(W, np.float32)
+        rg = np.empty(W, np.float32)
+        rt = np.empty(W)
+        ra = np.empty(W, np.float32)
+        rb = np.empty(W, np.float32)
+        rl = np.empty(W, np.float32)
+        rm = np.empty(W, np.bool_)
+        rk = np.empty(W, np.bool_)
         n = 0
         for r in range(r0, r1, stride):
             # the first column of the stride lattice at or after the row's bound
             lo = c0 + ((max(row_lo[r - r0], c0) - c0 + stride - 1) // stride) * stride
+            hi = min(row_hi[r - r0], c1)
+            if hi <= lo:
+                continue
+            m = (hi - lo + stride - 1) // stride
             xr = r if sx else 0
-            for c in range(lo, min(row_hi[r - r0], c1), stride):
-                z = depth[r, c]
-                missing = not (z > 0 and z < np.inf)  # NaN, inf, <= 0: no measurement
-                if missing:
-                    z = far
-                x = rx[xr, c] * z
-                y = ry[r, c * sy] * z
-                la = x * m00 + y * m10 + z * m20
-                lb = x * m01 + y * m11 + z * m21
-                lh = x * m02 + y * m12 + z * m22 + offset
-                f_q = la * n0 + lb * n1 + foff
-                den = f_o - f_q
-                if den <= 1e-6:
+            hi = lo + m * stride
+            y0 = ry[r, 0]
+            if stride == 1:  # contiguous rows: the loop's loads vectorize
+                yrow = ry[r, lo:hi] if sy else ry[r, 0:1]
+                _gather_row(
+                    depth[r, lo:hi],
+                    rx[xr, lo:hi],
+                    yrow,
+                    y0,
+                    sy,
+                    M,
+                    offset,
+                    far,
+                    f_o,
+                    vp,
+                    fn,
+                    foff,
+                    origin,
+                    lat,
+                    ref,
+                    s_lo,
+                    s_hi,
+                    h_max,
+                    inlier_m,
+                    quad,
+                    t_max,
+                    rs,
+                    rh,
+                    rd,
+                    rg,
+                    rt,
+                    ra,
+                    rb,
+                    rl,
+                    rm,
+                    rk,
+                )
+            else:
+                yrow_s = ry[r, lo:hi:stride] if sy else ry[r, 0:1:1]
+                _gather_row(
+                    depth[r, lo:hi:stride],
+                    rx[xr, lo:hi:stride],
+                    yrow_s,
+                    y0,
+                    sy,
+                    M,
+                    offset,
+                    far,
+                    f_o,
+                    vp,
+                    fn,
+                    foff,
+                    origin,
+                    lat,
+                    ref,
+                    s_lo,
+                    s_hi,
+                    h_max,
+                    inlier_m,
+                    quad,
+                    t_max,
+                    rs,
+                    rh,
+                    rd,
+                    rg,
+                    rt,
+                    ra,
+                    rb,
+                    rl,
+                    rm,
+                    rk,
+                )
+            for j in range(m):
+                if not rk[j]:
                     continue
-                lam = f_o / den
-                ca = v0 + lam * (la - v0) - g0
-                cb = v1 + lam * (lb - v1) - g1
-                s = ca * t0 + cb * t1
-                h = v2 + lam * (lh - v2) - ref
-                if s < s_lo or s > s_hi or h < -0.02 or h > h_max:
-                    continue
-                s_out[n] = s
-                h_out[n] = h
-                d_out[n] = f_q
-                g_out[n] = np.sqrt(x * x + y * y + z * z)
-                lv_out[n, 0] = la
-                lv_out[n, 1] = lb
-                lv_out[n, 2] = lh
-                miss[n] = missing
-                # the stored float32 range, as face_thresholds reads it
-                t = _face_threshold(np.float64(g_out[n]), inlier_m, quad, t_max)
+                s_out[n] = rs[j]
+                h_out[n] = rh[j]
+                d_out[n] = rd[j]
+                g_out[n] = rg[j]
+                lv_out[n, 0] = ra[j]
+                lv_out[n, 1] = rb[j]
+                lv_out[n, 2] = rl[j]
+                miss[n] = rm[j]
+                t = rt[j]
                 t_out[n] = t
                 valid[nv] = t
-                nv += not missing
+                nv += not rm[j]
                 n += 1
         t_med = 0.02
         if n > 0:
@@ -1409,70 +1563,115 @@ if HAVE_NUMBA:
             n = -n
         return n, -(n[0] * ca + n[1] * cb)
 
+    @njit_vec_inline
+    def _exp_neg(e):  # pragma: no cover - compiled
+        """exp(e) for e in [-40, 0], to about 1e-15 relative, without a branch or a call (so
+        that a loop over it vectorizes): e = k ln 2 + f, |f| <= ln 2 / 2, Taylor in f, 2^k
+        from its bits."""
+        k = np.floor(e * 1.4426950408889634 + 0.5)
+        f = e - k * 0.6931471803691238 - k * 1.9082149292705877e-10
+        p = 1.0 / 6227020800.0
+        for c in (
+            479001600.0,
+            39916800.0,
+            3628800.0,
+            362880.0,
+            40320.0,
+            5040.0,
+            720.0,
+            120.0,
+            24.0,
+            6.0,
+            2.0,
+            1.0,
+            1.0,
+        ):
+            p = p * f + 1.0 / c
+        return p * np.int64(np.int64(k + 1023.0) << np.int64(52)).view(np.float64)
+
+    @njit_vec
+    def _em_sums(pa, pb, a0, a1, off, inv_s, W, g_k, bg_k, c_a, c_b):  # pragma: no cover
+        """One E step of ``em_face_line`` and the M step's sums, in one vectorized pass over
+        the samples' coordinates (``pa``, ``pb``: contiguous, which interleaved pairs are not
+        for the vector loads): window count, and the responsibilities' sum, sum of r d²,
+        first and second moments of (a, b) about (c_a, c_b)."""
+        nwin = 0.0
+        rs = 0.0
+        rdd = 0.0
+        ra = 0.0
+        rb = 0.0
+        saa = 0.0
+        sbb = 0.0
+        sab = 0.0
+        for i in range(pa.shape[0]):
+            di = pa[i] * a0 + pb[i] * a1 + off
+            w = 1.0 if abs(di) <= W else 0.0
+            u = di * inv_s
+            # Beyond 9 sigma a sample behind the plane weighs < 1e-17 of the background's,
+            # and one in front weighs exactly 1 either way.
+            g = g_k * _exp_neg(max(-0.5 * u * u, -40.0))
+            bg = bg_k if di < 0 else 0.0
+            r = w * g / (g + bg + 1e-300)
+            x = pa[i] - c_a
+            y = pb[i] - c_b
+            nwin += w
+            rs += r
+            rdd += r * di * di
+            ra += r * x
+            rb += r * y
+            saa += r * x * x
+            sbb += r * y * y
+            sab += r * x * y
+        return nwin, rs, rdd, ra, rb, saa, sbb, sab
+
     @njit
     def em_face_line(
         ab, n0, off0, sigma0, W, sigma_floor, toward, face_n, cos_max, iters
     ):  # pragma: no cover - compiled
         """EM of ``detector._em_face_line``: a Gaussian face about the line against a
-        background uniform behind it; weighted total-least-squares refit each round."""
+        background uniform behind it; weighted total-least-squares refit each round. Each
+        round is one vectorized pass (``_em_sums``); the moments are taken about the last
+        round's centroid, which the new one differs from by millimetres."""
         N = ab.shape[0]
         n = n0.copy()
         off = off0
         sigma = sigma0
         pi = 0.5
-        d = np.empty(N)
-        r = np.empty(N)
-        need = np.empty(N, np.int64)
         norm = 1.0 / np.sqrt(2.0 * np.pi)
+        pa = np.empty(N)
+        pb = np.empty(N)
+        c_a = 0.0
+        c_b = 0.0
+        for i in range(N):
+            pa[i] = ab[i, 0]
+            pb[i] = ab[i, 1]
+            c_a += pa[i]
+            c_b += pb[i]
+        if N > 0:
+            c_a /= N
+            c_b /= N
         for _ in range(iters):
-            # Without branches on the samples (whether one lies in front of the plane is a
-            # coin toss on the face): the window count, the responsibilities that are 1 or 0,
-            # and the samples whose responsibility takes the exponential, listed in order.
-            nwin = 0
-            ne = 0
-            a0, a1 = n[0], n[1]
-            for i in range(N):
-                di = ab[i, 0] * a0 + ab[i, 1] * a1 + off
-                d[i] = di
-                inw = abs(di) <= W
-                u = di / sigma
-                # In front of the plane the background has no mass: g / (g + 1e-300) is
-                # exactly 1 while g > ~1e-280 (here g > 1e-262).
-                one = inw & (di >= 0) & (u * u <= 1200.0)
-                r[i] = 1.0 if one else 0.0
-                need[ne] = i
-                ne += np.int64(inw) - np.int64(one)
-                nwin += inw
+            nwin, rs, rdd, ra, rb, saa, sbb, sab = _em_sums(
+                pa, pb, n[0], n[1], off, 1.0 / sigma, W, pi * norm / sigma, (1.0 - pi) / W, c_a, c_b
+            )
             if nwin < 20:
                 break
-            for t in range(ne):
-                i = need[t]
-                di = d[i]
-                u = di / sigma
-                g = pi * np.exp(-0.5 * u * u) * norm / sigma
-                bg = (1.0 - pi) / W if di < 0 else 0.0
-                r[i] = g / (g + bg + 1e-300)
-            # The sums in sample order, as before; a zero weight (outside the window, or an
-            # exponential that underflowed) leaves every sum as it was, so it is skipped (a
-            # rare, predictable branch). The refit's weighted centroid too.
-            rs = 0.0
-            rdd = 0.0
-            ca = 0.0
-            cb = 0.0
-            for i in range(N):
-                ri = r[i]
-                if ri != 0.0:
-                    di = d[i]
-                    rs += ri
-                    rdd += ri * di * di
-                    ca += ri * ab[i, 0]
-                    cb += ri * ab[i, 1]
             if rs < 10:
                 break
             pi = min(max(rs / nwin, 0.05), 0.95)
             new_sigma = max(np.sqrt(rdd / rs), sigma_floor)
-            # samples outside the window weigh 0; the weights sum to rs
-            n2, off2 = _line_fit_about(ab, r, toward, ca / rs, cb / rs)
+            ma = ra / rs
+            mb = rb / rs
+            sxx = saa - ra * ma
+            syy = sbb - rb * mb
+            sxy = sab - ra * mb
+            ca = c_a + ma
+            cb = c_b + mb
+            theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+            n2 = np.array([-np.sin(theta), np.cos(theta)])
+            if n2[0] * (toward[0] - ca) + n2[1] * (toward[1] - cb) < 0:
+                n2 = -n2
+            off2 = -(n2[0] * ca + n2[1] * cb)
             if n2[0] * face_n[0] + n2[1] * face_n[1] < cos_max:
                 break  # a different surface took over
             moved = abs(off2 - off) + abs(n2[0] * n[1] - n2[1] * n[0])
@@ -1480,6 +1679,8 @@ if HAVE_NUMBA:
             n = n2
             off = off2
             sigma = new_sigma
+            c_a = ca
+            c_b = cb
             if moved < 1e-5 and settled:
                 break
         return n, off, sigma
