@@ -1221,6 +1221,36 @@ if HAVE_NUMBA:
                 sc[k] = -np.inf
         return rank, out
 
+    @njit_exact_vec
+    def _grid_weights(
+        s, h, dist, sigma, s_lo, cell, nrow, ncol, cell_of, ws, wt, wd
+    ):  # pragma: no cover - compiled
+        """``evidence_grid``'s per-sample terms, without branches (the loop vectorizes): each
+        sample's cell (-1 outside the grid), solid weight exp(-z²/2) within 3 sigma (z the
+        distance in sigmas; the float32 exponent, its exponential in float64 rounded to
+        float32), through weight 1 - that beyond 2 sigma behind, and that times the depth
+        behind."""
+        sig = np.float32(sigma)
+        lo = np.float32(s_lo)
+        c32 = np.float32(cell)
+        half = np.float32(-0.5)
+        nc = np.float32(ncol)
+        zero = np.float32(0.0)
+        one = np.float32(1.0)
+        for i in range(len(s)):
+            ci = np.floor((s[i] - lo) / c32)
+            ri = np.floor(h[i] / c32)
+            inside = (ci >= 0) & (ci < ncol) & (ri >= 0) & (ri < nrow)
+            cell_of[i] = np.int64(ri * nc + ci) if inside else -1
+            z = dist[i] / sig
+            e = half * z * z
+            w_s = np.float32(_exp_neg(max(np.float64(e), -40.0))) if abs(z) < 3.0 else zero
+            w_t = one - w_s if z < -2.0 else zero
+            ws[i] = w_s
+            wt[i] = w_t
+            d = -dist[i] if -dist[i] > 0 else zero
+            wd[i] = w_t * d
+
     @njit
     def evidence_grid(
         s, h, dist, missing, sigma, missing_weight, s_lo, cell, nrow, ncol
@@ -1232,28 +1262,25 @@ if HAVE_NUMBA:
         B = np.zeros(nrow * ncol)
         Bd = np.zeros(nrow * ncol)
         Bw = np.zeros(nrow * ncol)
-        sig = np.float32(sigma)
+        N = len(s)
+        cell_of = np.empty(N, np.int64)
+        ws = np.empty(N, np.float32)
+        wt = np.empty(N, np.float32)
+        wd = np.empty(N, np.float32)
+        _grid_weights(s, h, dist, sigma, s_lo, cell, nrow, ncol, cell_of, ws, wt, wd)
         mw = np.float32(missing_weight)
-        lo = np.float32(s_lo)
-        c32 = np.float32(cell)
-        half = np.float32(-0.5)
-        for i in range(len(s)):
-            ci = np.floor((s[i] - lo) / c32)
-            ri = np.floor(h[i] / c32)
-            if not (ci >= 0 and ci < ncol and ri >= 0 and ri < nrow):
+        # The sums in sample order (as numpy's bincount adds them).
+        for i in range(N):
+            k = cell_of[i]
+            if k < 0:
                 continue
-            k = int(ri * np.float32(ncol) + ci)
             if missing[i]:
                 B[k] += mw
                 continue
-            z = dist[i] / sig
-            ws = np.exp(half * z * z) if abs(z) < 3.0 else np.float32(0.0)
-            wt = np.float32(1.0) - ws if z < -2.0 else np.float32(0.0)
-            S[k] += ws
-            B[k] += wt
-            d = -dist[i] if -dist[i] > 0 else np.float32(0.0)
-            Bd[k] += wt * d
-            Bw[k] += wt
+            S[k] += ws[i]
+            B[k] += wt[i]
+            Bd[k] += wd[i]
+            Bw[k] += wt[i]
         return (
             S.reshape(nrow, ncol),
             B.reshape(nrow, ncol),
