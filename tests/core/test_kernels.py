@@ -691,6 +691,34 @@ def test_classified_grid_matches_numpy(monkeypatch):
     assert np.allclose(a.behind_weight, b.behind_weight, rtol=1e-5, atol=1e-6)
 
 
+def test_classify_matches_numpy(monkeypatch):
+    """The compiled soft weights are numpy's to two float32 ulps (the exponential is a float64
+    polynomial rounded to float32), missing samples and the 2- and 3-sigma edges included."""
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(15)
+    n = 20000
+    dist = rng.normal(-0.01, 0.03, n).astype(np.float32)
+    sigma = 0.006
+    dist[:40] = np.float32(sigma) * np.float32([-3.0, -2.0, 3.0, 2.0] * 10)
+    ev = Tm.Evidence(
+        np.zeros(n, np.float32),
+        np.zeros(n, np.float32),
+        dist,
+        np.ones(n, np.float32),
+        np.zeros((n, 3), np.float32),
+        rng.random(n) < 0.05,
+    )
+    a = Tm.classify(ev, sigma, 0.3)
+    monkeypatch.setattr(K, "HAVE_NUMBA", False)
+    b = Tm.classify(ev, sigma, 0.3)
+    for x, y in zip(a, b, strict=True):
+        assert x.dtype == y.dtype == np.float32
+        ulp = np.spacing(np.maximum(np.abs(x), np.abs(y)))
+        assert np.all(np.abs(x - y) <= 2 * ulp), np.max(np.abs(x - y) / ulp)
+    assert np.array_equal(a[0] == 0, b[0] == 0) and np.array_equal(a[1] == 0, b[1] == 0)
+
+
 def test_check_parts_matches_numpy(monkeypatch):
     from palletpose.catalogue import get_pallet_type
     from palletpose.config import TemplateConfig

@@ -45,6 +45,7 @@ __all__ = [
     "band_keep",
     "band_select",
     "check_parts",
+    "classify_weights",
     "clean_states",
     "cluster_cells",
     "column_means",
@@ -1220,6 +1221,27 @@ if HAVE_NUMBA:
             for k in range(max(0, best - radius), min(n, best + radius + 1)):
                 sc[k] = -np.inf
         return rank, out
+
+    @njit_exact_vec
+    def classify_weights(dist, missing, sigma, missing_weight):  # pragma: no cover - compiled
+        """``template.classify`` for a scalar ``sigma``: (solid, through) float32 weights,
+        the exponential as ``_grid_weights`` takes it (within two float32 ulps of numpy's)."""
+        N = len(dist)
+        ws = np.empty(N, np.float32)
+        wt = np.empty(N, np.float32)
+        sig = np.float32(sigma)
+        half = np.float32(-0.5)
+        zero = np.float32(0.0)
+        one = np.float32(1.0)
+        mw = np.float32(missing_weight)
+        for i in range(N):
+            z = dist[i] / sig
+            e = half * z * z
+            w_s = np.float32(_exp_neg(max(np.float64(e), -40.0))) if abs(z) < 3.0 else zero
+            w_t = one - w_s if z < -2.0 else zero
+            ws[i] = zero if missing[i] else w_s
+            wt[i] = mw if missing[i] else w_t
+        return ws, wt
 
     @njit_exact_vec
     def _grid_weights(
@@ -2848,7 +2870,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
-    part_integrals = None  # type: ignore[assignment]
+    part_integrals = classify_weights = None  # type: ignore[assignment]
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = None  # type: ignore[assignment]

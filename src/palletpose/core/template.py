@@ -148,6 +148,9 @@ def classify(ev: Evidence, sigma: NDArray | float, missing_weight: float = 0.0) 
     front of the plane (occluders) or barely behind it give little evidence either way, so
     depth noise blurs the evidence instead of flipping it.
     """
+    if _k.HAVE_NUMBA and np.ndim(sigma) == 0:
+        missing = ev.missing if ev.missing is not None else np.zeros(len(ev.dist), dtype=bool)
+        return _k.classify_weights(ev.dist, missing, float(sigma), float(missing_weight))
     z = ev.dist / np.asarray(sigma, dtype=np.float32)
     w_solid = np.where(np.abs(z) < 3.0, np.exp(-0.5 * z * z), 0.0).astype(np.float32)
     w_through = np.where(z < -2.0, 1.0 - w_solid, 0.0).astype(np.float32)
