@@ -1678,22 +1678,32 @@ if HAVE_NUMBA:
         ab, n0, off0, sigma0, W, sigma_floor, toward, face_n, cos_max, iters
     ):  # pragma: no cover - compiled
         """EM of ``detector._em_face_line``: a Gaussian face about the line against a
-        background uniform behind it; weighted total-least-squares refit each round. Each
-        round is one vectorized pass (``_em_sums``); the moments are taken about the last
-        round's centroid, which the new one differs from by millimetres."""
+        background uniform behind it; weighted total-least-squares refit each round
+        (``_em_rounds``, on the coordinates as contiguous arrays)."""
         N = ab.shape[0]
+        pa = np.empty(N)
+        pb = np.empty(N)
+        for i in range(N):
+            pa[i] = ab[i, 0]
+            pb[i] = ab[i, 1]
+        return _em_rounds(pa, pb, n0, off0, sigma0, W, sigma_floor, toward, face_n, cos_max, iters)
+
+    @njit
+    def _em_rounds(
+        pa, pb, n0, off0, sigma0, W, sigma_floor, toward, face_n, cos_max, iters
+    ):  # pragma: no cover - compiled
+        """``em_face_line`` on the samples' coordinates ``pa``, ``pb``. Each round is one
+        vectorized pass (``_em_sums``); the moments are taken about the last round's
+        centroid, which the new one differs from by millimetres."""
+        N = pa.shape[0]
         n = n0.copy()
         off = off0
         sigma = sigma0
         pi = 0.5
         norm = 1.0 / np.sqrt(2.0 * np.pi)
-        pa = np.empty(N)
-        pb = np.empty(N)
         c_a = 0.0
         c_b = 0.0
         for i in range(N):
-            pa[i] = ab[i, 0]
-            pb[i] = ab[i, 1]
             c_a += pa[i]
             c_b += pb[i]
         if N > 0:
@@ -2055,6 +2065,50 @@ if HAVE_NUMBA:
             org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
         return True, n, off, org, sigma, count
 
+    @njit_exact_vec
+    def _polish_flags(s, h, dist, t_model, W, h_lo, h_max, s0, s1, flag):  # pragma: no cover
+        """``polish_face``'s first selection without branches: 1 for a sample that can
+        matter (within the window and the face's extent, with margins), 2 for one the
+        first fit takes (within them without the margins and within its threshold)."""
+        for i in range(len(s)):
+            ad = abs(dist[i])
+            can = (
+                (ad <= W + 0.05)
+                & (h[i] >= h_lo - 0.03)
+                & (h[i] <= h_max + 0.03)
+                & (s[i] >= s0 - 0.05)
+                & (s[i] <= s1 + 0.05)
+            )
+            on = (
+                (ad <= W)
+                & (h[i] >= h_lo)
+                & (h[i] <= h_max)
+                & (s[i] >= s0)
+                & (s[i] <= s1)
+                & (ad <= t_model[i])
+            )
+            flag[i] = np.int8(can) + np.int8(can & on)
+
+    @njit_exact_vec
+    def _polish_on_face(la, lb, lh, lm, pl, h_lo, h_max, s0, s1, onf):  # pragma: no cover
+        """Whether each sample (level a, b, h; ``lm`` no return) crosses the plane ``pl``
+        within [h_lo, h_max] x [s0, s1]: ``_cross32``'s float32 arithmetic, without
+        branches."""
+        f_o, n0, n1, off = pl[0], pl[1], pl[2], pl[3]
+        v0, v1, v2, g0, g1, t0, t1, ref = pl[4], pl[5], pl[6], pl[7], pl[8], pl[9], pl[10], pl[11]
+        for m in range(len(la)):
+            a = la[m]
+            b = lb[m]
+            f_q = a * n0 + b * n1 + off
+            den = f_o - f_q
+            lam = f_o / den
+            ca = v0 + lam * (a - v0) - g0
+            cb = v1 + lam * (b - v1) - g1
+            sm = ca * t0 + cb * t1
+            hm = v2 + lam * (lh[m] - v2) - ref
+            inside = (hm >= h_lo) & (hm <= h_max) & (sm >= s0) & (sm <= s1)
+            onf[m] = (~lm[m]) & (den > 1e-6) & inside
+
     @njit
     def polish_face(
         s,
@@ -2083,10 +2137,18 @@ if HAVE_NUMBA:
         W = 3.0 * t_med
         N = len(s)
         nb = len(edges) - 1
-        # One pass: the samples that can matter (a margin covers the plane's small moves),
-        # which of them the first fit takes, and the histogram of those one's distances.
+        # The samples that can matter (a margin covers the plane's small moves) and which of
+        # them the first fit takes (flag 1 and 2), in a pass that vectorizes; then those in
+        # order, their level coordinates as contiguous arrays, and the histogram of the
+        # first fit's distances.
+        flag = np.empty(N, np.int8)
+        _polish_flags(s, h, dist, t_model, W, h_lo, h_max, s0, s1, flag)
         idx = np.empty(N, np.int64)
         sel = np.empty(N, np.bool_)
+        la = np.empty(N, np.float32)
+        lb = np.empty(N, np.float32)
+        lh = np.empty(N, np.float32)
+        lm = np.empty(N, np.bool_)
         hist = np.zeros(nb, np.int64)
         M = 0
         nsel = 0
@@ -2094,39 +2156,32 @@ if HAVE_NUMBA:
         e_hi = edges[nb]
         inv_w = nb / (e_hi - e_lo) if e_hi > e_lo else 0.0
         for i in range(N):
-            if (
-                abs(dist[i]) <= W + 0.05
-                and h[i] >= h_lo - 0.03
-                and h[i] <= h_max + 0.03
-                and s[i] >= s0 - 0.05
-                and s[i] <= s1 + 0.05
-            ):
-                idx[M] = i
-                on = (
-                    abs(dist[i]) <= W
-                    and h[i] >= h_lo
-                    and h[i] <= h_max
-                    and s[i] >= s0
-                    and s[i] <= s1
-                    and abs(dist[i]) <= t_model[i]
-                )
-                sel[M] = on
-                if on:
-                    nsel += 1
-                    x = dist[i]
-                    if x >= e_lo and x <= e_hi:
-                        # searchsorted(edges, x, "right") - 1: the last edge at or below x,
-                        # from the arithmetic guess moved onto it (equal bins, so a step at
-                        # most; the comparisons with the edges themselves decide).
-                        bi = min(int((x - e_lo) * inv_w), nb)
-                        while bi < nb and edges[bi + 1] <= x:
-                            bi += 1
-                        while bi > 0 and edges[bi] > x:
-                            bi -= 1
-                        if bi >= nb:
-                            bi = nb - 1
-                        hist[bi] += 1
-                M += 1
+            f = flag[i]
+            if f == 0:
+                continue
+            idx[M] = i
+            la[M] = level[i, 0]
+            lb[M] = level[i, 1]
+            lh[M] = level[i, 2]
+            lm[M] = missing[i]
+            on = f == 2
+            sel[M] = on
+            if on:
+                nsel += 1
+                x = dist[i]
+                if x >= e_lo and x <= e_hi:
+                    # searchsorted(edges, x, "right") - 1: the last edge at or below x,
+                    # from the arithmetic guess moved onto it (equal bins, so a step at
+                    # most; the comparisons with the edges themselves decide).
+                    bi = min(int((x - e_lo) * inv_w), nb)
+                    while bi < nb and edges[bi + 1] <= x:
+                        bi += 1
+                    while bi > 0 and edges[bi] > x:
+                        bi -= 1
+                    if bi >= nb:
+                        bi = nb - 1
+                    hist[bi] += 1
+            M += 1
         n = np.array([fn[0], fn[1]])
         off = foff
         org = np.array([origin[0], origin[1]])
@@ -2146,8 +2201,8 @@ if HAVE_NUMBA:
         for m in range(M):
             if sel[m]:
                 i = idx[m]
-                ab[j, 0] = level[i, 0]
-                ab[j, 1] = level[i, 1]
+                ab[j, 0] = la[m]
+                ab[j, 1] = lb[m]
                 u = (dist[i] - mode) / (1.5 * t_med)
                 w[j] = (1.0 - u * u) ** 2 if abs(u) < 1 else 0.0
                 j += 1
@@ -2160,41 +2215,42 @@ if HAVE_NUMBA:
             k = n[0] * org[0] + n[1] * org[1] + off
             org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
         sigma = max(t_med / 3.0, sigma_floor)
-        # The samples on the face (against the refitted plane, as ``ray_crossings`` has them),
-        # and the spread in front of the plane, in one pass.
-        pl = _plane32(vp, n, off, org, np.array([n[1], -n[0]]), ref)
-        ab_all = np.empty((M, 2))
+        # The samples on the face (against the refitted plane, as ``ray_crossings`` has them:
+        # a pass that vectorizes), then their coordinates and the spread in front of the plane.
+        onf = np.empty(M, np.bool_)
+        if status == 1:
+            pl = _plane32(vp, n, off, org, np.array([n[1], -n[0]]), ref)
+            _polish_on_face(la[:M], lb[:M], lh[:M], lm[:M], pl, h_lo, h_max, s0, s1, onf)
+        else:
+            for m in range(M):
+                i = idx[m]
+                onf[m] = (not lm[m]) and h[i] >= h_lo and h[i] <= h_max and s[i] >= s0
+                onf[m] = onf[m] and s[i] <= s1
+        pa = np.empty(M)
+        pb = np.empty(M)
         front = np.empty(M)
         non = 0
         nf = 0
         nx = n[0]
         ny = n[1]
         for m in range(M):
-            i = idx[m]
-            if missing[i]:
-                continue
-            if status == 1:
-                f_q = _distance32(pl, level[i, 0], level[i, 1])
-                crossed, sm, hm = _cross32(pl, level[i, 0], level[i, 1], level[i, 2], f_q)
-                if not crossed:
-                    continue
-            else:
-                hm = h[i]
-                sm = s[i]
-            if hm >= h_lo and hm <= h_max and sm >= s0 and sm <= s1:
-                ab_all[non, 0] = level[i, 0]
-                ab_all[non, 1] = level[i, 1]
-                d0 = ab_all[non, 0] * nx + ab_all[non, 1] * ny + off
+            if onf[m]:
+                a = np.float64(la[m])
+                b = np.float64(lb[m])
+                pa[non] = a
+                pb[non] = b
+                d0 = a * nx + b * ny + off
                 if d0 > 0 and d0 <= W:
                     front[nf] = d0
                     nf += 1
                 non += 1
         if non < 20:
             return status, n, off, org, sigma
-        ab_all = ab_all[:non]
         if nf >= 20:
             sigma_floor = max(sigma_floor, 0.5 * _median_scratch(front[:nf]) / 0.6745)
-        n2, off2, sig2 = em_face_line(ab_all, n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6)
+        n2, off2, sig2 = _em_rounds(
+            pa[:non], pb[:non], n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6
+        )
         return 2, n2, off2, org, sig2
 
     @njit
