@@ -919,39 +919,107 @@ if HAVE_NUMBA:
         c0 = sm - c2 * xm
         return max(0.0, c0), max(0.0, c2)
 
+    @njit_vec
+    def _floor_lsq_soa(px, py, pz, mask, w, up):  # pragma: no cover - compiled
+        """``_floor_lsq`` on the points' coordinates as contiguous arrays, its masked sums in a
+        branch-free loop that vectorizes (reassociated: the plane agrees to ~1e-16)."""
+        sw = 0.0
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        for i in range(px.shape[0]):
+            wi = w[i] if mask[i] else 0.0
+            sw += wi
+            c0 += wi * px[i]
+            c1 += wi * py[i]
+            c2 += wi * pz[i]
+        if sw == 0.0:  # no inliers: NaN, as the array division gave (no error)
+            c0 = c1 = c2 = np.nan
+        else:
+            c0 /= sw
+            c1 /= sw
+            c2 /= sw
+        s00 = 0.0
+        s01 = 0.0
+        s02 = 0.0
+        s11 = 0.0
+        s12 = 0.0
+        s22 = 0.0
+        # without inliers the sums stay 0, as the masked loop's do (0 * NaN would not)
+        for i in range(px.shape[0] if sw != 0.0 else 0):
+            wi = w[i] if mask[i] else 0.0
+            d0, d1, d2 = px[i] - c0, py[i] - c1, pz[i] - c2
+            s00 += wi * d0 * d0
+            s01 += wi * d0 * d1
+            s02 += wi * d0 * d2
+            s11 += wi * d1 * d1
+            s12 += wi * d1 * d2
+            s22 += wi * d2 * d2
+        C = np.empty((3, 3))
+        C[0, 0] = s00
+        C[0, 1] = s01
+        C[0, 2] = s02
+        C[1, 1] = s11
+        C[1, 2] = s12
+        C[2, 2] = s22
+        C[1, 0] = s01
+        C[2, 0] = s02
+        C[2, 1] = s12
+        _, vecs = np.linalg.eigh(C)
+        n = vecs[:, 0].copy()
+        if n[0] * up[0] + n[1] * up[1] + n[2] * up[2] < 0:
+            n = -n
+        return n, -(n[0] * c0 + n[1] * c1 + n[2] * c2)
+
+    @njit_exact_vec
+    def _floor_tighten(px, py, pz, rng, thresh, a0, a1, a2, off, c0, c2, res, mask, w):
+        """``refine_floor``'s residuals about (a, off), and the mask and weights of the noise
+        model (c0, c2), without branches; returns the mask's count."""  # pragma: no cover
+        cnt = 0
+        for i in range(px.shape[0]):
+            r = px[i] * a0 + py[i] * a1 + pz[i] * a2 + off
+            res[i] = r
+            sig = c0 + c2 * rng[i] * rng[i]
+            m = abs(r) <= min(thresh[i], 0.004 + 3.0 * sig)
+            mask[i] = m
+            w[i] = 1.0 / (sig + 0.002) ** 2
+            cnt += m
+        return cnt
+
     @njit
     def refine_floor(pts, rng, thresh, n0, off0, up, final):  # pragma: no cover - compiled
         """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
         offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
-        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them)."""
+        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them).
+        The points' coordinates as contiguous arrays, for the loops that vectorize."""
         N = pts.shape[0]
+        px = np.empty(N)
+        py = np.empty(N)
+        pz = np.empty(N)
+        for i in range(N):
+            px[i] = pts[i, 0]
+            py[i] = pts[i, 1]
+            pz[i] = pts[i, 2]
         mask = np.empty(N, np.bool_)
         res = np.empty(N)
         w = np.ones(N)
-        # Normals as locals: read through their arrays, each would be loaded again after
-        # every store to the outputs.
         a0, a1, a2 = n0[0], n0[1], n0[2]
         for i in range(N):
-            mask[i] = abs(pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off0) <= thresh[i]
+            mask[i] = abs(px[i] * a0 + py[i] * a1 + pz[i] * a2 + off0) <= thresh[i]
         c0 = 0.0
         c2 = 0.0
         for _ in range(3):
-            n, off = _floor_lsq(pts, mask, w, up)
-            a0, a1, a2 = n[0], n[1], n[2]
+            n, off = _floor_lsq_soa(px, py, pz, mask, w, up)
             for i in range(N):
-                res[i] = pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off
+                res[i] = px[i] * n[0] + py[i] * n[1] + pz[i] * n[2] + off
             c0, c2 = _floor_noise(res, rng, mask)
-            cnt = 0
-            for i in range(N):
-                sig = c0 + c2 * rng[i] * rng[i]
-                tight = min(thresh[i], 0.004 + 3.0 * sig)
-                mask[i] = abs(res[i]) <= tight
-                w[i] = 1.0 / (sig + 0.002) ** 2
-                cnt += mask[i]
+            cnt = _floor_tighten(
+                px, py, pz, rng, thresh, n[0], n[1], n[2], off, c0, c2, res, mask, w
+            )
             if cnt < 3:
                 for i in range(N):
                     mask[i] = abs(res[i]) <= thresh[i]
-        n, off = _floor_lsq(pts, mask, w, up)
+        n, off = _floor_lsq_soa(px, py, pz, mask, w, up)
         f0 = f2 = np.nan
         if final:
             f0, f2 = floor_final_noise(pts, rng, mask, n, off)
