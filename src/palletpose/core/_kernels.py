@@ -427,12 +427,28 @@ if HAVE_NUMBA:
         s_out = np.empty(N, np.float32)
         h_out = np.empty(N, np.float32)
         d_out = np.empty(N, np.float32)
-        pl = _plane32(vp, fn, foff, origin, lat, ref)
-        for i in range(N):
-            f_q = _distance32(pl, level[i, 0], level[i, 1])
-            d_out[i] = f_q
-            _, s_out[i], h_out[i] = _cross32(pl, level[i, 0], level[i, 1], level[i, 2], f_q)
+        _ray_crossings_into(level, _plane32(vp, fn, foff, origin, lat, ref), s_out, h_out, d_out)
         return s_out, h_out, d_out
+
+    @njit_exact_vec
+    def _ray_crossings_into(level, pl, s_out, h_out, d_out):  # pragma: no cover - compiled
+        """``ray_crossings``' loop without branches, ``_cross32``'s float32 arithmetic: it
+        vectorizes on column-major ``level`` (as the evidence gather gives it)."""
+        f_o, n0, n1, off = pl[0], pl[1], pl[2], pl[3]
+        v0, v1, v2, g0, g1, t0, t1, ref = pl[4], pl[5], pl[6], pl[7], pl[8], pl[9], pl[10], pl[11]
+        nan = np.float32(np.nan)
+        for i in range(level.shape[0]):
+            a = level[i, 0]
+            b = level[i, 1]
+            f_q = a * n0 + b * n1 + off
+            d_out[i] = f_q
+            den = f_o - f_q
+            lam = f_o / den  # inf or NaN where den is 0: such samples get NaN below
+            ca = v0 + lam * (a - v0) - g0
+            cb = v1 + lam * (b - v1) - g1
+            ok = den > 1e-6
+            s_out[i] = ca * t0 + cb * t1 if ok else nan
+            h_out[i] = v2 + lam * (level[i, 2] - v2) - ref if ok else nan
 
     @njit
     def lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fine_bin):  # pragma: no cover
@@ -700,7 +716,7 @@ if HAVE_NUMBA:
         h_out = np.empty(cap, np.float32)
         d_out = np.empty(cap, np.float32)
         g_out = np.empty(cap, np.float32)
-        lv_out = np.empty((cap, 3), np.float32)
+        lv_t = np.empty((3, cap), np.float32)  # coordinate-major: see the return
         miss = np.empty(cap, np.bool_)
         t_out = np.empty(cap)
         valid = np.empty(cap)
@@ -807,15 +823,21 @@ if HAVE_NUMBA:
                 h_out[n] = rh[j]
                 d_out[n] = rd[j]
                 g_out[n] = rg[j]
-                lv_out[n, 0] = ra[j]
-                lv_out[n, 1] = rb[j]
-                lv_out[n, 2] = rl[j]
+                lv_t[0, n] = ra[j]
+                lv_t[1, n] = rb[j]
+                lv_t[2, n] = rl[j]
                 miss[n] = rm[j]
                 t = rt[j]
                 t_out[n] = t
                 valid[nv] = t
                 nv += not rm[j]
                 n += 1
+        # The level coordinates as an (n, 3) array in column-major order: each coordinate
+        # contiguous, so that the loops over the samples (recrossings, refits) vectorize.
+        lv = np.empty((3, n), np.float32)
+        for a in range(3):
+            for i in range(n):
+                lv[a, i] = lv_t[a, i]
         t_med = 0.02
         if n > 0:
             t_med = _median_scratch(valid[:nv]) if nv > 0 else 0.0
@@ -828,7 +850,7 @@ if HAVE_NUMBA:
             h_out[:n],
             d_out[:n],
             g_out[:n],
-            lv_out[:n],
+            lv.T,
             miss[:n],
             t_out[:n],
             t_med,

@@ -891,7 +891,7 @@ def polish_plane(
             ev.s,
             ev.h,
             ev.dist,
-            np.ascontiguousarray(ev.level),
+            ev.level if ev.level.flags.f_contiguous else np.ascontiguousarray(ev.level),
             ev.missing if ev.missing is not None else np.zeros(len(ev.s), dtype=bool),
             np.ascontiguousarray(t_model, dtype=np.float64),
             t_med,

@@ -76,7 +76,8 @@ def refit_plane(
     cur = face
     sel = None
     sigma = float("nan")
-    if _k.HAVE_NUMBA and len(ev.s) and ev.level.flags.c_contiguous:
+    contiguous = ev.level.flags.c_contiguous or ev.level.flags.f_contiguous
+    if _k.HAVE_NUMBA and len(ev.s) and contiguous:
         cols = np.array(column_cores(tmpl), dtype=np.float64).reshape(-1, 2)
         ok, n, off, o, sigma, count = _k.refit_columns(
             ev.level,

@@ -78,7 +78,9 @@ class Evidence:
     h: F32
     dist: F32
     rng: F32
-    level: F32  # level coordinates of the measured points (for refits)
+    # Level coordinates of the measured points (for refits), N×3; the evidence gather gives
+    # them column-major (each coordinate contiguous, for the compiled loops).
+    level: F32
     # Pixels with no return, placed far along their rays: they only ever count as weak
     # evidence that the ray passed through (a pocket into darkness, open space behind).
     missing: NDArray[np.bool_] | None = None
@@ -109,7 +111,8 @@ def ray_crossings(
     missing: NDArray[np.bool_] | None = None,
 ) -> Evidence:
     """Crossing of each viewpoint→point ray with the face plane, and the point's distance."""
-    if _k.HAVE_NUMBA and level.dtype == np.float32 and level.flags.c_contiguous:
+    contiguous = level.flags.c_contiguous or level.flags.f_contiguous
+    if _k.HAVE_NUMBA and level.dtype == np.float32 and contiguous:
         s, h, d = _k.ray_crossings(
             level,
             np.asarray(viewpoint, np.float64),
