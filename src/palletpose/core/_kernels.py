@@ -454,30 +454,40 @@ if HAVE_NUMBA:
     def lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fine_bin):  # pragma: no cover
         """Weighted mean squared misfit of a fine solid-share profile ``p`` (weights ``w``,
         bin ``edges`` relative to the face centre) against the columns' step profile shifted
-        by each of ``shifts``; bins whose ``centers`` leave [d0, d1] do not count."""
+        by each of ``shifts``; bins whose ``centers`` leave [d0, d1] do not count. Per shift,
+        the columns' overlap with every bin in a pass that vectorizes (``_shifted_overlap``),
+        then the sums in bin order."""
         nbin = len(p)
         out = np.empty(len(shifts))
+        tau = np.empty(nbin)
         for j in range(len(shifts)):
             sh = shifts[j]
+            _shifted_overlap(edges, sh, cols, tau)
             acc = 0.0
             wsum = 0.0
             for b in range(nbin):
-                e0 = edges[b] - sh
-                e1 = edges[b + 1] - sh
                 c = centers[b] - sh
                 if c < d0 or c > d1:
                     continue
-                tau = 0.0
-                for q in range(cols.shape[0]):
-                    ov = min(e1, cols[q, 1]) - max(e0, cols[q, 0])
-                    if ov > 0:
-                        tau += ov
-                tau /= fine_bin
-                r = p[b] - tau
+                r = p[b] - tau[b] / fine_bin
                 acc += w[b] * r * r
                 wsum += w[b]
             out[j] = acc / max(wsum, 1e-9)
         return out
+
+    @njit_exact_vec
+    def _shifted_overlap(edges, sh, cols, tau):  # pragma: no cover - compiled
+        """``tau[b]``: the summed overlap of bin [edges[b], edges[b + 1]) shifted by ``-sh``
+        with the intervals ``cols`` (added in their order, as ``lateral_sse`` had them)."""
+        nbin = len(tau)
+        for b in range(nbin):
+            tau[b] = 0.0
+        for q in range(cols.shape[0]):
+            a = cols[q, 0]
+            z = cols[q, 1]
+            for b in range(nbin):
+                ov = min(edges[b + 1] - sh, z) - max(edges[b] - sh, a)
+                tau[b] += ov if ov > 0 else 0.0
 
     @njit
     def fine_profile(s, h, solid, through, s_lo, nbin, h0, h1, fine_bin):  # pragma: no cover
