@@ -564,6 +564,34 @@ if HAVE_NUMBA:
         p_in = _numpy_sum(np_i[:ki]) / ni
         return e if (p_out < 0.35 and p_in > 0.65) else np.nan
 
+    @njit_exact_vec
+    def _flag_interval(s, h, sc, s0, s1, h0, h1, flag):  # pragma: no cover - compiled
+        """``flag[i] |=`` whether sample i lies in [s0, s1] (s relative to ``sc``, float32)
+        x [h0, h1]."""
+        for i in range(len(s)):
+            si = s[i] - sc
+            flag[i] |= (si >= s0) & (si <= s1) & (h[i] >= h0) & (h[i] <= h1)
+
+    @njit_exact_vec
+    def _share_counts(
+        h, dist, missing, in_col, in_pk, col_lo, h_top, band_hi, band
+    ):  # pragma: no cover - compiled
+        """``face_shares``' four counts from the samples' interval flags."""
+        nb = -band
+        n_col = 0
+        n_on = 0
+        n_pk = 0
+        n_behind = 0
+        for i in range(len(h)):
+            hi = h[i]
+            c = in_col[i] & (hi >= col_lo) & (hi <= h_top) & (~missing[i]) & (hi <= band_hi)
+            n_col += c
+            n_on += c & (abs(dist[i]) <= band)
+            p = in_pk[i]
+            n_pk += p
+            n_behind += p & ((dist[i] < nb) | missing[i])
+        return n_col, n_on, n_pk, n_behind
+
     @njit
     def face_shares(
         s, h, dist, missing, s_c, cols, h_top, band_hi, pockets, band
@@ -572,33 +600,22 @@ if HAVE_NUMBA:
         samples, those behind it or without a return). ``cols`` rows are (lo, hi, h_lo) and
         ``pockets`` rows (s lo, s hi, h lo, h hi), bounds as numpy compares them with the
         float32 samples (float32)."""
+        # Interval by interval over all samples, then the counts: branch-free loops that
+        # vectorize (integer counts: the same in any order).
+        N = len(s)
         sc = np.float32(s_c)
-        nb = -band
-        n_col = 0
-        n_on = 0
-        n_pk = 0
-        n_behind = 0
-        for i in range(len(s)):
-            si = s[i] - sc
-            hi = h[i]
-            in_col = False
-            for k in range(cols.shape[0]):
-                if si >= cols[k, 0] and si <= cols[k, 1]:
-                    in_col = True
-                    break
-            if in_col and hi >= cols[0, 2] and hi <= h_top and not missing[i] and hi <= band_hi:
-                n_col += 1
-                n_on += abs(dist[i]) <= band
-            for k in range(pockets.shape[0]):
-                if (
-                    si >= pockets[k, 0]
-                    and si <= pockets[k, 1]
-                    and hi >= pockets[k, 2]
-                    and hi <= pockets[k, 3]
-                ):
-                    n_pk += 1
-                    n_behind += (dist[i] < nb) or missing[i]
-                    break
+        in_col = np.zeros(N, np.bool_)
+        in_pk = np.zeros(N, np.bool_)
+        for k in range(cols.shape[0]):
+            _flag_interval(s, h, sc, cols[k, 0], cols[k, 1], -np.inf, np.inf, in_col)
+        for k in range(pockets.shape[0]):
+            _flag_interval(
+                s, h, sc, pockets[k, 0], pockets[k, 1], pockets[k, 2], pockets[k, 3], in_pk
+            )
+        n_col, n_on, n_pk, n_behind = _share_counts(
+            h, dist, missing, in_col, in_pk, cols[0, 2] if cols.shape[0] else 0.0, h_top,
+            band_hi, band,
+        )  # fmt: skip
         return n_col, n_on, n_pk, n_behind
 
     @njit_inline
