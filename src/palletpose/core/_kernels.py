@@ -55,6 +55,7 @@ __all__ = [
     "evidence_grid",
     "face_line_ransac",
     "face_planes",
+    "face_roi",
     "face_shares",
     "face_thresholds",
     "face_voxel_span",
@@ -2923,6 +2924,52 @@ if HAVE_NUMBA:
         return cent, count, inv, ref
 
     @njit
+    def face_roi(
+        n0, n1, o0, o1, ref, s_lo, s_hi, h_max, rows, offset, fx, fy, cx, cy, width, height, pad
+    ):  # pragma: no cover - compiled
+        """``roi._project_roi`` and ``quad_row_bounds`` of the face rectangle [s_lo, s_hi] x
+        [-0.02, h_max] (plane normal (n0, n1), origin (o0, o1), base height ``ref``) for an
+        undistorted camera (level axes ``rows``, level offset ``offset``): (status, r0, r1,
+        c0, c1, row_lo, row_hi); status 0 out of view, 1 a corner behind the camera (the
+        whole image, every column of each row), 2 the rectangle's projection."""
+        u = np.empty(4)
+        v = np.empty(4)
+        zs = np.empty(4)
+        k = 0
+        # corners in quad_row_bounds' order: (s_lo, lo), (s_lo, hi), (s_hi, hi), (s_hi, lo)
+        for s, hh in ((s_lo, -0.02), (s_lo, h_max), (s_hi, h_max), (s_hi, -0.02)):
+            q0 = o0 + n1 * s
+            q1 = o1 + -n0 * s
+            q2 = (ref + hh) - offset
+            x = q0 * rows[0, 0] + q1 * rows[1, 0] + q2 * rows[2, 0]
+            y = q0 * rows[0, 1] + q1 * rows[1, 1] + q2 * rows[2, 1]
+            z = q0 * rows[0, 2] + q1 * rows[1, 2] + q2 * rows[2, 2]
+            zs[k] = z
+            u[k] = fx * x / z if z != 0 else 0.0
+            v[k] = fy * y / z if z != 0 else 0.0
+            u[k] += cx
+            v[k] += cy
+            k += 1
+        empty = np.empty(0, np.int64)
+        behind = 0
+        for k in range(4):
+            behind += zs[k] <= 0.05
+        if behind == 4:
+            return 0, 0, 0, 0, 0, empty, empty
+        if behind > 0:
+            lo = np.full(height, 0, np.int64)
+            hi = np.full(height, width, np.int64)
+            return 1, 0, height, 0, width, lo, hi
+        c0 = max(0, np.int64(np.floor(u.min())) - pad)
+        c1 = min(width, np.int64(np.ceil(u.max())) + 1 + pad)
+        r0 = max(0, np.int64(np.floor(v.min())) - pad)
+        r1 = min(height, np.int64(np.ceil(v.max())) + 1 + pad)
+        if c1 <= c0 or r1 <= r0:
+            return 0, 0, 0, 0, 0, empty, empty
+        lo, hi = quad_row_bounds(u, v, r0, r1, 2)
+        return 2, r0, r1, c0, c1, lo, hi
+
+    @njit
     def quad_row_bounds(u, v, r0, r1, pad):  # pragma: no cover - compiled
         """Column bounds [lo, hi) per row r0..r1-1 of the convex quadrilateral u, v (vertices
         in order), widened by ``pad`` pixels across and along the rows; lo > hi: none."""
@@ -3043,7 +3090,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
-    part_integrals = classify_weights = None  # type: ignore[assignment]
+    part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = None  # type: ignore[assignment]

@@ -41,6 +41,12 @@ class LevelFrame:
     def _rows(self) -> F64:
         return np.stack([self.e_a, self.e_b, self.e_h], axis=0)
 
+    @property
+    def rows(self) -> F64:
+        """The axes as the rows of a 3×3 matrix: ``(q - offset ê_h) @ rows`` is level point
+        ``q`` in the input frame."""
+        return self._rows
+
     @cached_property
     def columns(self) -> F64:
         """The axes as the columns of a 3×3 matrix: ``p @ columns`` (plus the offset on the

@@ -89,23 +89,40 @@ def gather_evidence(
     frame, lf = cache.frame, cache.lf
     if frame.organized:
         assert frame.depth is not None and frame.rays is not None
-        corners = np.array(
-            [face.point(s, h) for s in (s_lo, s_hi) for h in (-0.02, h_max)], dtype=np.float64
-        )
-        roi, uv = _project_roi(frame, lf, corners, pad=2)
+        intr = frame.intrinsics
+        assert intr is not None
+        if _k.HAVE_NUMBA and not intr.is_distorted:
+            # The rectangle's projection and its rows' column bounds in one compiled call.
+            n0, n1 = face.normal.tolist()
+            o0, o1 = face.origin_ab.tolist()
+            status, r0, r1, c0, c1, row_lo, row_hi = _k.face_roi(
+                n0, n1, o0, o1, float(face.reference), float(s_lo), float(s_hi),
+                float(h_max), lf.rows, float(lf.offset), float(intr.fx), float(intr.fy),
+                float(intr.cx), float(intr.cy), int(intr.width), int(intr.height), 2,
+            )  # fmt: skip
+            roi = None if status == 0 else (r0, r1, c0, c1)
+            uv = None
+        else:
+            corners = np.array(
+                [face.point(s, h) for s in (s_lo, s_hi) for h in (-0.02, h_max)],
+                dtype=np.float64,
+            )
+            roi, uv = _project_roi(frame, lf, corners, pad=2)
+            row_lo = row_hi = None
         if roi is None:
             empty = np.empty(0, np.float32)
             return Evidence(empty, empty, empty, empty, np.empty((0, 3), np.float32), None)
         r0, r1, c0, c1 = roi
         if _k.HAVE_NUMBA:
-            if uv is not None:
-                # A pixel's ray crosses the face rectangle where its centre lies in the
-                # rectangle's projection (a convex quadrilateral): scan each row over that
-                # only (padded; ~2/3 of the bounding rectangle's pixels on a d435 frame).
+            # A pixel's ray crosses the face rectangle where its centre lies in the
+            # rectangle's projection (a convex quadrilateral): scan each row over that only
+            # (padded; ~2/3 of the bounding rectangle's pixels on a d435 frame). face_roi
+            # gave those bounds already for an undistorted camera.
+            if row_lo is None and uv is not None:
                 u, v = uv
                 order = [0, 1, 3, 2]  # corners (s_lo, lo), (s_lo, hi), (s_hi, lo), (s_hi, hi)
                 row_lo, row_hi = _k.quad_row_bounds(u[order], v[order], r0, r1, 2)
-            else:
+            elif row_lo is None:
                 row_lo = np.full(r1 - r0, c0, np.int64)
                 row_hi = np.full(r1 - r0, c1, np.int64)
             M = lf.columns
