@@ -387,6 +387,12 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
     vp = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
     rng = np.random.default_rng(15)
     full = K.quad_row_bounds
+    roi = K.face_roi
+
+    def unbounded_roi(*args):
+        status, r0, r1, c0, c1, _, _ = roi(*args)
+        return status, r0, r1, c0, c1, np.zeros(r1 - r0, np.int64), np.full(r1 - r0, 10**6)
+
     sizes: list[int] = []
     for trial in range(40):
         # vertical planes 1-4 m ahead at yaws up to 60 deg, spans from narrow to wider than view
@@ -407,8 +413,10 @@ def test_evidence_rows_bounded_by_the_face_quad_lose_no_sample(frame, monkeypatc
                         np.full(r1 - r0, 10**6),
                     ),
                 )
+                monkeypatch.setattr(K, "face_roi", unbounded_roi)
             got.append(gather_evidence(cache, face, vp, s_lo, s_hi, 0.2, stride))
             monkeypatch.setattr(K, "quad_row_bounds", full)
+            monkeypatch.setattr(K, "face_roi", roi)
         # The whole table (rays of unknown origin: H×W slopes) gives the same samples as
         # the separable slopes of the frame's own intrinsics.
         got.append(gather_evidence(whole, face, vp, s_lo, s_hi, 0.2, stride))
@@ -689,6 +697,58 @@ def test_classified_grid_matches_numpy(monkeypatch):
     for x, y in ((a.solid, b.solid), (a.through, b.through), (a.behind_sum, b.behind_sum)):
         assert x.shape == y.shape and np.allclose(x, y, rtol=1e-5, atol=1e-6)
     assert np.allclose(a.behind_weight, b.behind_weight, rtol=1e-5, atol=1e-6)
+
+
+def test_face_roi_matches_the_projection():
+    """The compiled ROI of a face rectangle is ``_project_roi``'s, and its rows' bounds
+    ``quad_row_bounds``' of the projected corners, for faces in view, partly behind the
+    camera and out of view."""
+    from palletpose.config import PointsConfig
+    from palletpose.core.band import level_frame
+    from palletpose.core.floor import floor_from_mount
+    from palletpose.core.points import prepare_frame
+    from palletpose.core.roi import _project_roi
+    from palletpose.core.template import FaceFrame
+    from palletpose.geometry import make_transform, rot_x
+    from palletpose.types import CameraIntrinsics, DepthFrame
+
+    intr = CameraIntrinsics(848, 480, 425.0, 425.0, 424.0, 240.0)
+    T = make_transform(rot_x(np.radians(-100)), [0.0, 0.0, 1.2])
+    df = DepthFrame(np.ones((480, 848), np.float32), intr, T_base_camera=T)
+    prep = prepare_frame(df, PointsConfig())
+    lf = level_frame(floor_from_mount(prep.T_base_input), prep.forward)
+    vp = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
+    rng = np.random.default_rng(21)
+    seen = set()
+    for trial in range(300):
+        yaw = np.radians(rng.uniform(-80, 80))
+        normal = np.array([-np.cos(yaw), -np.sin(yaw)])
+        ahead = rng.uniform(-1.0, 5.0)  # behind the camera too
+        origin = vp[:2] + ahead * -normal + rng.uniform(-3, 3) * normal[::-1]
+        face = FaceFrame(normal, float(-normal @ origin), origin, float(rng.uniform(-0.1, 1.5)))
+        s_lo, s_hi = sorted(rng.uniform(-2.0, 2.0, 2))
+        corners = np.array([face.point(s, h) for s in (s_lo, s_hi) for h in (-0.02, 0.2)])
+        want, uv = _project_roi(prep, lf, corners, pad=2)
+        n0, n1 = face.normal.tolist()
+        o0, o1 = face.origin_ab.tolist()
+        status, r0, r1, c0, c1, lo, hi = K.face_roi(
+            n0, n1, o0, o1, face.reference, s_lo, s_hi, 0.2, lf.rows, lf.offset,
+            intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height, 2,
+        )  # fmt: skip
+        seen.add(status)
+        if want is None:
+            assert status == 0, trial
+            continue
+        assert (r0, r1, c0, c1) == want, trial
+        if uv is None:
+            assert status == 1 and (lo == 0).all() and (hi == intr.width).all(), trial
+            continue
+        assert status == 2, trial
+        u, v = uv
+        order = [0, 1, 3, 2]
+        lo2, hi2 = K.quad_row_bounds(u[order], v[order], r0, r1, 2)
+        assert np.array_equal(lo, lo2) and np.array_equal(hi, hi2), trial
+    assert seen == {0, 1, 2}
 
 
 def test_classify_matches_numpy(monkeypatch):
