@@ -1099,13 +1099,19 @@ def view_smear(
     face: FaceFrame, vp_level: F64, sigma: float, s_mid: float, k: float = 2.0
 ) -> ViewSmear:
     """How far noise smears surfaces behind ``face`` into its plane, seen from the sensor."""
-    c = face.point(s_mid, 0.06)
-    r = c - vp_level
-    r_in = float(-(face.normal @ r[:2]))  # along the face's inward normal
+    # In Python floats: numpy's calls cost more than this arithmetic on 2- and 3-vectors.
+    n0, n1 = face.normal.tolist()
+    o0, o1 = face.origin_ab.tolist()
+    v0, v1, v2 = np.asarray(vp_level, dtype=np.float64).tolist()
+    s = float(s_mid)
+    r0 = (o0 + n1 * s) - v0
+    r1 = (o1 + -n0 * s) - v1
+    r2 = (face.reference + 0.06) - v2
+    r_in = -(n0 * r0 + n1 * r1)  # along the face's inward normal
     if r_in <= 1e-6:
         return ViewSmear()
-    tan_down = max(0.0, -float(r[2]) / r_in)
-    r_s = float(face.lateral @ r[:2])
+    tan_down = max(0.0, -r2 / r_in)
+    r_s = n1 * r0 - n0 * r1  # along the face's lateral axis (n1, -n0)
     tan_side = abs(r_s) / r_in
     return ViewSmear(dh=k * sigma * tan_down, ds=k * sigma * tan_side, side=1 if r_s < 0 else -1)
 
