@@ -13,24 +13,31 @@ By stage: points ``count_valid``, ``lattice_above``, ``lattice_median``; floor
 ``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
 ``cluster_cells``; outliers ``face_voxels`` (``sor_keep_low``, ``knn_mean_distances``); face
 RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``,
-``face_voxel_span``; evidence ``quad_row_bounds``, ``gather_crossings`` (with the samples'
-thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``),
+``face_voxel_span``; evidence ``face_roi`` (``quad_row_bounds``), ``gather_crossings`` (with
+the samples' thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``),
 ``ray_crossings``, ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template
 ``grid_integrals``, ``score_templates`` (``template_scores``, ``rank_peaks``),
 ``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``; pose
-``refit_columns``, ``lateral_sse``, ``fine_profile``, ``outer_edge``, ``face_shares``; and
-``median``, ``median_at`` (a quickselect with branch-free partitions, from 256 values
-between two pivots of a sample, which every kernel's median uses) and ``column_means32``
-(rejection centres). Sums that must match numpy's follow its order (pairwise along a
-contiguous axis, row by row along axis 0). The hottest per-sample loops are written to
-vectorize (``njit_vec``, ``njit_exact_vec``): branch-free, over contiguous arrays, and without
-numba's division check; the EM rounds (``_em_sums``) also reassociate their sums and take a
-polynomial exponential, so their results differ from numpy's in the last bits (~1e-14 m on
-the poses; the tests compare to 1e-12). numba raises on a scalar division by zero where
-numpy gives NaN, so such divisions are guarded. The depth is read as given (no sanitized
-copy): every pass over it takes a value outside (0, inf) as no measurement. Ray slopes come
-as ``rx`` (1×W, or H×W with distortion) and ``ry`` (H×1, or H×W), indexed ``rx[r or 0, c]``,
-``ry[r, c or 0]``.
+``refit_columns``, ``classify_weights``, ``lateral_sse``, ``fine_profile``, ``outer_edge``,
+``face_shares``; and ``median``, ``median_at`` (a quickselect with branch-free partitions,
+from 256 values between two pivots of a sample, which every kernel's median uses) and
+``column_means32`` (rejection centres). Sums that must match numpy's follow its order
+(pairwise along a contiguous axis, row by row along axis 0).
+
+The hottest per-sample loops are written to vectorize (``njit_exact_vec``, ``njit_vec``):
+branch-free, over contiguous arrays, and without numba's division check (which alone keeps a
+loop scalar). The evidence gather returns the level coordinates column-major (an F-ordered
+N×3 array) for that reason. Most such loops keep the scalar arithmetic exactly; where not,
+the values differ in the last bits and the outcomes are the same (``benchmarks/
+compare_records.py --atol``): the EM rounds (``_em_sums``) and the floor's least squares
+reassociate their sums, the EM, the evidence grid and ``classify_weights`` take a float64
+polynomial exponential (rounded to float32 for the weights: within two float32 ulps of
+numpy's), and ``face_roi`` multiplies without numpy's fused small matrix product (the poses
+agree to ~1e-10 m; the tests compare to 1e-12 or to the ulp). numba raises on a scalar
+division by zero where numpy gives NaN, so such divisions are guarded in the loops that keep
+numba's check. The depth is read as given (no sanitized copy): every pass over it takes a
+value outside (0, inf) as no measurement. Ray slopes come as ``rx`` (1×W, or H×W with
+distortion) and ``ry`` (H×1, or H×W), indexed ``rx[r or 0, c]``, ``ry[r, c or 0]``.
 """
 
 from __future__ import annotations
