@@ -2,25 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from pathlib import Path
 
 import pytest
+from _scripts import load_script
 
 from palletpose.bench import STAGES, prepare_frames
-
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "compare_configs.py"
 
 
 @pytest.fixture(scope="module")
 def cc():
-    spec = importlib.util.spec_from_file_location("compare_configs", _PATH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("compare_configs")
 
 
 def test_parse_config(cc, tmp_path: Path) -> None:

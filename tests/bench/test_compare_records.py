@@ -2,26 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import pickle
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _scripts import load_script
 
 from palletpose.bench import prepare_frames
-
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "compare_records.py"
 
 
 @pytest.fixture(scope="module")
 def cr():
-    spec = importlib.util.spec_from_file_location("compare_records", _PATH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("compare_records")
 
 
 def test_near_differences(cr) -> None:

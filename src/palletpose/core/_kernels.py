@@ -781,76 +781,22 @@ if HAVE_NUMBA:
             xr = r if sx else 0
             hi = lo + m * stride
             y0 = ry[r, 0]
-            if stride == 1:  # contiguous rows: the loop's loads vectorize
+            # Two calls for two layouts: contiguous rows (unit stride, the usual lattice), whose
+            # loads vectorize, and strided ones.
+            if stride == 1:
                 yrow = ry[r, lo:hi] if sy else ry[r, 0:1]
                 _gather_row(
-                    depth[r, lo:hi],
-                    rx[xr, lo:hi],
-                    yrow,
-                    y0,
-                    sy,
-                    M,
-                    offset,
-                    far,
-                    f_o,
-                    vp,
-                    fn,
-                    foff,
-                    origin,
-                    lat,
-                    ref,
-                    s_lo,
-                    s_hi,
-                    h_max,
-                    inlier_m,
-                    quad,
-                    t_max,
-                    rs,
-                    rh,
-                    rd,
-                    rg,
-                    rt,
-                    ra,
-                    rb,
-                    rl,
-                    rm,
-                    rk,
-                )
+                    depth[r, lo:hi], rx[xr, lo:hi], yrow, y0, sy, M, offset, far, f_o, vp, fn,
+                    foff, origin, lat, ref, s_lo, s_hi, h_max, inlier_m, quad, t_max, rs, rh,
+                    rd, rg, rt, ra, rb, rl, rm, rk,
+                )  # fmt: skip
             else:
                 yrow_s = ry[r, lo:hi:stride] if sy else ry[r, 0:1:1]
                 _gather_row(
-                    depth[r, lo:hi:stride],
-                    rx[xr, lo:hi:stride],
-                    yrow_s,
-                    y0,
-                    sy,
-                    M,
-                    offset,
-                    far,
-                    f_o,
-                    vp,
-                    fn,
-                    foff,
-                    origin,
-                    lat,
-                    ref,
-                    s_lo,
-                    s_hi,
-                    h_max,
-                    inlier_m,
-                    quad,
-                    t_max,
-                    rs,
-                    rh,
-                    rd,
-                    rg,
-                    rt,
-                    ra,
-                    rb,
-                    rl,
-                    rm,
-                    rk,
-                )
+                    depth[r, lo:hi:stride], rx[xr, lo:hi:stride], yrow_s, y0, sy, M, offset,
+                    far, f_o, vp, fn, foff, origin, lat, ref, s_lo, s_hi, h_max, inlier_m,
+                    quad, t_max, rs, rh, rd, rg, rt, ra, rb, rl, rm, rk,
+                )  # fmt: skip
             for j in range(m):
                 if not rk[j]:
                     continue
@@ -892,59 +838,6 @@ if HAVE_NUMBA:
         )
 
     @njit
-    def _floor_lsq(pts, mask, w, up):  # pragma: no cover - compiled
-        # Scalar running sums (an array's stay in memory, each add waiting on the last
-        # store): the same sums in the same order.
-        sw = 0.0
-        c0 = 0.0
-        c1 = 0.0
-        c2 = 0.0
-        for i in range(pts.shape[0]):
-            if mask[i]:
-                wi = w[i]
-                sw += wi
-                c0 += wi * pts[i, 0]
-                c1 += wi * pts[i, 1]
-                c2 += wi * pts[i, 2]
-        if sw == 0.0:  # no inliers: NaN, as the array division gave (no error)
-            c0 = c1 = c2 = np.nan
-        else:
-            c0 /= sw
-            c1 /= sw
-            c2 /= sw
-        s00 = 0.0
-        s01 = 0.0
-        s02 = 0.0
-        s11 = 0.0
-        s12 = 0.0
-        s22 = 0.0
-        for i in range(pts.shape[0]):
-            if mask[i]:
-                d0, d1, d2 = pts[i, 0] - c0, pts[i, 1] - c1, pts[i, 2] - c2
-                wi = w[i]
-                s00 += wi * d0 * d0
-                s01 += wi * d0 * d1
-                s02 += wi * d0 * d2
-                s11 += wi * d1 * d1
-                s12 += wi * d1 * d2
-                s22 += wi * d2 * d2
-        C = np.empty((3, 3))
-        C[0, 0] = s00
-        C[0, 1] = s01
-        C[0, 2] = s02
-        C[1, 1] = s11
-        C[1, 2] = s12
-        C[2, 2] = s22
-        C[1, 0] = s01
-        C[2, 0] = s02
-        C[2, 1] = s12
-        _, vecs = np.linalg.eigh(C)
-        n = vecs[:, 0].copy()
-        if n[0] * up[0] + n[1] * up[1] + n[2] * up[2] < 0:
-            n = -n
-        return n, -(n[0] * c0 + n[1] * c1 + n[2] * c2)
-
-    @njit
     def _floor_noise(res, rng, mask):  # pragma: no cover - compiled
         m = 0
         for i in range(len(mask)):
@@ -978,8 +871,10 @@ if HAVE_NUMBA:
 
     @njit_vec
     def _floor_lsq_soa(px, py, pz, mask, w, up):  # pragma: no cover - compiled
-        """``_floor_lsq`` on the points' coordinates as contiguous arrays, its masked sums in a
-        branch-free loop that vectorizes (reassociated: the plane agrees to ~1e-16)."""
+        """Weighted least-squares plane (normal turned to ``up``, offset) of the points
+        (coordinates ``px``, ``py``, ``pz`` as contiguous arrays) under ``mask``: the masked
+        sums in branch-free loops that vectorize (reassociated: the plane agrees with the
+        ordered sums' to ~1e-16); NaN without inliers, as numpy's division gives."""
         sw = 0.0
         c0 = 0.0
         c1 = 0.0
