@@ -127,6 +127,9 @@ if HAVE_NUMBA:
     # Branch-free loops whose arithmetic must stay as written (no fused or reordered
     # operations): only the division check goes, so their values are the scalar loop's.
     njit_exact_vec = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+    njit_exact_vec_inline = numba.njit(
+        cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always"
+    )
     njit_vec_inline = numba.njit(
         cache=True, nogil=True, fastmath=_VEC_FLAGS, error_model="numpy", inline="always"
     )
@@ -415,17 +418,18 @@ if HAVE_NUMBA:
         """Signed float32 distance of level point (a, b) to the plane ``pl`` (:func:`_plane32`)."""
         return a * pl[1] + b * pl[2] + pl[3]
 
-    @njit
-    def _cross32(pl, a, b, c, f_q):  # pragma: no cover - compiled
-        """Crossing (ok, s, h) of the viewpoint→(a, b, c) ray with the plane ``pl`` given the
-        point's distance ``f_q``; not ok where the ray heads away from the sensor side."""
+    @njit_exact_vec_inline
+    def _crossing32(pl, a, b, c):  # pragma: no cover - compiled
+        """The viewpoint→(a, b, c) ray against the plane ``pl`` (:func:`_plane32`), in float32
+        and without a branch (so that loops over it vectorize): the point's signed distance,
+        whether the ray crosses the plane on the sensor's side, and the crossing (s, h),
+        meaningless where it does not (den 0 gives inf or NaN, not an error)."""
+        f_q = a * pl[1] + b * pl[2] + pl[3]
         den = pl[0] - f_q
-        if not den > 1e-6:
-            return False, np.float32(np.nan), np.float32(np.nan)
         lam = pl[0] / den
         ca = pl[4] + lam * (a - pl[4]) - pl[7]
         cb = pl[5] + lam * (b - pl[5]) - pl[8]
-        return True, ca * pl[9] + cb * pl[10], pl[6] + lam * (c - pl[6]) - pl[11]
+        return f_q, den > 1e-6, ca * pl[9] + cb * pl[10], pl[6] + lam * (c - pl[6]) - pl[11]
 
     @njit
     def ray_crossings(level, vp, fn, foff, origin, lat, ref):  # pragma: no cover - compiled
@@ -440,23 +444,14 @@ if HAVE_NUMBA:
 
     @njit_exact_vec
     def _ray_crossings_into(level, pl, s_out, h_out, d_out):  # pragma: no cover - compiled
-        """``ray_crossings``' loop without branches, ``_cross32``'s float32 arithmetic: it
-        vectorizes on column-major ``level`` (as the evidence gather gives it)."""
-        f_o, n0, n1, off = pl[0], pl[1], pl[2], pl[3]
-        v0, v1, v2, g0, g1, t0, t1, ref = pl[4], pl[5], pl[6], pl[7], pl[8], pl[9], pl[10], pl[11]
+        """``ray_crossings``' loop (``_crossing32``): it vectorizes on column-major ``level``
+        (as the evidence gather gives it)."""
         nan = np.float32(np.nan)
         for i in range(level.shape[0]):
-            a = level[i, 0]
-            b = level[i, 1]
-            f_q = a * n0 + b * n1 + off
+            f_q, ok, s, h = _crossing32(pl, level[i, 0], level[i, 1], level[i, 2])
             d_out[i] = f_q
-            den = f_o - f_q
-            lam = f_o / den  # inf or NaN where den is 0: such samples get NaN below
-            ca = v0 + lam * (a - v0) - g0
-            cb = v1 + lam * (b - v1) - g1
-            ok = den > 1e-6
-            s_out[i] = ca * t0 + cb * t1 if ok else nan
-            h_out[i] = v2 + lam * (level[i, 2] - v2) - ref if ok else nan
+            s_out[i] = s if ok else nan
+            h_out[i] = h if ok else nan
 
     @njit
     def lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fine_bin):  # pragma: no cover
@@ -924,15 +919,13 @@ if HAVE_NUMBA:
         return n, -(n[0] * c0 + n[1] * c1 + n[2] * c2)
 
     @njit_exact_vec
-    def _floor_tighten(px, py, pz, rng, thresh, a0, a1, a2, off, c0, c2, res, mask, w):
-        """``refine_floor``'s residuals about (a, off), and the mask and weights of the noise
-        model (c0, c2), without branches; returns the mask's count."""  # pragma: no cover
+    def _floor_tighten(res, rng, thresh, c0, c2, mask, w):  # pragma: no cover - compiled
+        """``refine_floor``'s mask and weights from the residuals ``res`` and the noise model
+        (c0, c2), without branches; returns the mask's count."""
         cnt = 0
-        for i in range(px.shape[0]):
-            r = px[i] * a0 + py[i] * a1 + pz[i] * a2 + off
-            res[i] = r
+        for i in range(res.shape[0]):
             sig = c0 + c2 * rng[i] * rng[i]
-            m = abs(r) <= min(thresh[i], 0.004 + 3.0 * sig)
+            m = abs(res[i]) <= min(thresh[i], 0.004 + 3.0 * sig)
             mask[i] = m
             w[i] = 1.0 / (sig + 0.002) ** 2
             cnt += m
@@ -965,9 +958,7 @@ if HAVE_NUMBA:
             for i in range(N):
                 res[i] = px[i] * n[0] + py[i] * n[1] + pz[i] * n[2] + off
             c0, c2 = _floor_noise(res, rng, mask)
-            cnt = _floor_tighten(
-                px, py, pz, rng, thresh, n[0], n[1], n[2], off, c0, c2, res, mask, w
-            )
+            cnt = _floor_tighten(res, rng, thresh, c0, c2, mask, w)
             if cnt < 3:
                 for i in range(N):
                     mask[i] = abs(res[i]) <= thresh[i]
@@ -1242,23 +1233,30 @@ if HAVE_NUMBA:
                 sc[k] = -np.inf
         return rank, out
 
+    @njit_exact_vec_inline
+    def _soft_weights(d, sig):  # pragma: no cover - compiled
+        """``template.classify``'s (solid, through) float32 weights of a sample ``d`` from
+        the plane with noise ``sig`` (float32): exp(-z²/2) within 3 sigma (the float32
+        exponent, its exponential in float64 rounded to float32), and 1 - that beyond 2
+        sigma behind."""
+        z = d / sig
+        e = np.float32(-0.5) * z * z
+        zero = np.float32(0.0)
+        w_s = np.float32(_exp_neg(max(np.float64(e), -40.0))) if abs(z) < 3.0 else zero
+        return w_s, (np.float32(1.0) - w_s if z < -2.0 else zero)
+
     @njit_exact_vec
     def classify_weights(dist, missing, sigma, missing_weight):  # pragma: no cover - compiled
         """``template.classify`` for a scalar ``sigma``: (solid, through) float32 weights,
-        the exponential as ``_grid_weights`` takes it (within two float32 ulps of numpy's)."""
+        ``_soft_weights`` (within two float32 ulps of numpy's)."""
         N = len(dist)
         ws = np.empty(N, np.float32)
         wt = np.empty(N, np.float32)
         sig = np.float32(sigma)
-        half = np.float32(-0.5)
         zero = np.float32(0.0)
-        one = np.float32(1.0)
         mw = np.float32(missing_weight)
         for i in range(N):
-            z = dist[i] / sig
-            e = half * z * z
-            w_s = np.float32(_exp_neg(max(np.float64(e), -40.0))) if abs(z) < 3.0 else zero
-            w_t = one - w_s if z < -2.0 else zero
+            w_s, w_t = _soft_weights(dist[i], sig)
             ws[i] = zero if missing[i] else w_s
             wt[i] = mw if missing[i] else w_t
         return ws, wt
@@ -1268,26 +1266,19 @@ if HAVE_NUMBA:
         s, h, dist, sigma, s_lo, cell, nrow, ncol, cell_of, ws, wt, wd
     ):  # pragma: no cover - compiled
         """``evidence_grid``'s per-sample terms, without branches (the loop vectorizes): each
-        sample's cell (-1 outside the grid), solid weight exp(-z²/2) within 3 sigma (z the
-        distance in sigmas; the float32 exponent, its exponential in float64 rounded to
-        float32), through weight 1 - that beyond 2 sigma behind, and that times the depth
-        behind."""
+        sample's cell (-1 outside the grid), its solid and through weights
+        (``_soft_weights``) and the through weight times the depth behind."""
         sig = np.float32(sigma)
         lo = np.float32(s_lo)
         c32 = np.float32(cell)
-        half = np.float32(-0.5)
         nc = np.float32(ncol)
         zero = np.float32(0.0)
-        one = np.float32(1.0)
         for i in range(len(s)):
             ci = np.floor((s[i] - lo) / c32)
             ri = np.floor(h[i] / c32)
             inside = (ci >= 0) & (ci < ncol) & (ri >= 0) & (ri < nrow)
             cell_of[i] = np.int64(ri * nc + ci) if inside else -1
-            z = dist[i] / sig
-            e = half * z * z
-            w_s = np.float32(_exp_neg(max(np.float64(e), -40.0))) if abs(z) < 3.0 else zero
-            w_t = one - w_s if z < -2.0 else zero
+            w_s, w_t = _soft_weights(dist[i], sig)
             ws[i] = w_s
             wt[i] = w_t
             d = -dist[i] if -dist[i] > 0 else zero
@@ -2046,7 +2037,7 @@ if HAVE_NUMBA:
                     f_q = _distance32(pl, level[i, 0], level[i, 1])
                     ok = False
                     if abs(f_q) <= t32:
-                        crossed, si, hi = _cross32(pl, level[i, 0], level[i, 1], level[i, 2], f_q)
+                        _, crossed, si, hi = _crossing32(pl, level[i, 0], level[i, 1], level[i, 2])
                         if crossed and hi >= lo and hi <= top:
                             ok = _in_columns(si - sc, cols)
                     sel[i] = ok
@@ -2112,22 +2103,11 @@ if HAVE_NUMBA:
     @njit_exact_vec
     def _polish_on_face(la, lb, lh, lm, pl, h_lo, h_max, s0, s1, onf):  # pragma: no cover
         """Whether each sample (level a, b, h; ``lm`` no return) crosses the plane ``pl``
-        within [h_lo, h_max] x [s0, s1]: ``_cross32``'s float32 arithmetic, without
-        branches."""
-        f_o, n0, n1, off = pl[0], pl[1], pl[2], pl[3]
-        v0, v1, v2, g0, g1, t0, t1, ref = pl[4], pl[5], pl[6], pl[7], pl[8], pl[9], pl[10], pl[11]
+        within [h_lo, h_max] x [s0, s1] (``_crossing32``, without branches)."""
         for m in range(len(la)):
-            a = la[m]
-            b = lb[m]
-            f_q = a * n0 + b * n1 + off
-            den = f_o - f_q
-            lam = f_o / den
-            ca = v0 + lam * (a - v0) - g0
-            cb = v1 + lam * (b - v1) - g1
-            sm = ca * t0 + cb * t1
-            hm = v2 + lam * (lh[m] - v2) - ref
+            _, ok, sm, hm = _crossing32(pl, la[m], lb[m], lh[m])
             inside = (hm >= h_lo) & (hm <= h_max) & (sm >= s0) & (sm <= s1)
-            onf[m] = (~lm[m]) & (den > 1e-6) & inside
+            onf[m] = (~lm[m]) & ok & inside
 
     @njit
     def polish_face(

@@ -1101,12 +1101,9 @@ def view_smear(
     """How far noise smears surfaces behind ``face`` into its plane, seen from the sensor."""
     # In Python floats: numpy's calls cost more than this arithmetic on 2- and 3-vectors.
     n0, n1 = face.normal.tolist()
-    o0, o1 = face.origin_ab.tolist()
+    c0, c1, c2 = face.point(s_mid, 0.06).tolist()
     v0, v1, v2 = np.asarray(vp_level, dtype=np.float64).tolist()
-    s = float(s_mid)
-    r0 = (o0 + n1 * s) - v0
-    r1 = (o1 + -n0 * s) - v1
-    r2 = (face.reference + 0.06) - v2
+    r0, r1, r2 = c0 - v0, c1 - v1, c2 - v2
     r_in = -(n0 * r0 + n1 * r1)  # along the face's inward normal
     if r_in <= 1e-6:
         return ViewSmear()
