@@ -1288,3 +1288,107 @@ def test_floor_refinement_without_inliers_gives_nan_not_an_error(monkeypatch):
     got = floor._refine_floor(pts, r, thr, n0, off0, up)
     assert np.isnan(got[1]) and not got[2].any()
     assert np.array_equal(K.column_means(np.empty((0, 2))), [np.nan] * 2, equal_nan=True)
+
+
+def _catalogue_templates():
+    from palletpose import PalletDetector
+
+    return PalletDetector().templates
+
+
+def test_rail_gap_matches_numpy(monkeypatch):
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(21)
+    tmpl = _catalogue_templates()[0]
+    assert tmpl.rails
+    found = 0
+    for trial in range(300):
+        nrow, ncol = int(rng.integers(8, 20)), int(rng.integers(20, 200))
+        solid = rng.uniform(0, 1.5, (nrow, ncol)) * (rng.random((nrow, ncol)) < 0.6)
+        through = rng.uniform(0, 1.5, (nrow, ncol)) * (rng.random((nrow, ncol)) < 0.6)
+        behind = rng.uniform(0, 1.5, (nrow, ncol)) * (rng.random((nrow, ncol)) < 0.6)
+        if trial % 3 == 0:  # a face with seen-through space beyond one end
+            end = int(rng.integers(ncol // 3, ncol))
+            solid[:, end:] = 0.0
+            through[:, end:] = 1.0
+            behind[:, end:] = 1.0
+        grid = Tm.EvidenceGrid(solid, through, -0.5, 0.01, behind * 0.2, behind)
+        s_c = float(rng.uniform(-0.5, -0.5 + ncol * 0.01))
+        got = Tm.rail_gap(grid, tmpl, s_c, 0.02)
+        monkeypatch.setattr(K, "HAVE_NUMBA", False)
+        want = Tm.rail_gap(grid, tmpl, s_c, 0.02)
+        monkeypatch.setattr(K, "HAVE_NUMBA", True)
+        assert got == want, trial
+        found += want.width > 0
+    assert found >= 30  # runs were found, from both ends
+
+
+def test_one_off_template_maps_and_rectangles_match_numpy(monkeypatch):
+    # Generic templates are built face by face: their maps (compiled) and scoring rectangles
+    # must be numpy's exactly, with and without the view's smear bands.
+    from palletpose.catalogue import FaceRect, FaceTemplate
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(22)
+    templates = list(_catalogue_templates())
+    for _ in range(40):
+        w = float(rng.uniform(0.5, 1.6))
+        h = float(rng.uniform(0.08, 0.16))
+        cols = np.sort(rng.uniform(-w / 2, w / 2, 6))
+        solids = [FaceRect(-w / 2, w / 2, h - 0.022, h)] + [
+            FaceRect(float(a), float(b), 0.0, h)
+            for a, b in zip(cols[0::2], cols[1::2], strict=True)
+        ]
+        pockets = tuple(
+            FaceRect(float(b), float(a), 0.0, h - 0.022)
+            for b, a in zip(cols[1:-1:2], cols[2::2], strict=True)
+        )
+        templates.append(FaceTemplate("generic", "unknown", w, h, tuple(solids), pockets, ()))
+    views = [
+        None,
+        Tm.ViewSmear(0.02, 0.0, 1),
+        Tm.ViewSmear(0.0, 0.03, -1),
+        Tm.ViewSmear(0.05, 0.04),
+    ]
+    for t in templates:
+        for view in views:
+            for cell, nrow, lo in ((0.01, 20, 0.02), (0.0125, 17, 0.0), (0.02, 9, 0.01)):
+                T1, w1 = Tm.template_maps(t, cell, nrow, lo, view)
+                k1 = Tm.kernel_of(T1, w1)
+                monkeypatch.setattr(K, "HAVE_NUMBA", False)
+                T2, w2 = Tm.template_maps(t, cell, nrow, lo, view)
+                k2 = Tm.kernel_of(T2, w2)
+                monkeypatch.setattr(K, "HAVE_NUMBA", True)
+                assert np.array_equal(T1, T2) and np.array_equal(w1, w2)
+                assert np.array_equal(k1.boxes, k2.boxes) and np.array_equal(k1.vals, k2.vals)
+                assert k1.total == k2.total and k1.width_cells == k2.width_cells
+                assert k1.boxes.dtype == k2.boxes.dtype
+
+
+def test_agreement_at_one_offset_is_that_of_the_full_scores():
+    from palletpose.config import TemplateConfig
+    from palletpose.core import template as Tm
+
+    rng = np.random.default_rng(23)
+    cfg = TemplateConfig()
+    tmpl = _catalogue_templates()[0]
+    outside = 0
+    for trial in range(60):
+        ncol = int(rng.integers(40, 200))
+        solid = rng.uniform(0, 1.5, (20, ncol)) * (rng.random((20, ncol)) < 0.6)
+        through = rng.uniform(0, 1.5, (20, ncol)) * (rng.random((20, ncol)) < 0.6)
+        grid = Tm.EvidenceGrid(solid, through, -0.3, 0.01)
+        s_c = float(rng.uniform(-1.5, 0.3 + ncol * 0.01))
+        view = Tm.ViewSmear(0.02, 0.01, 1) if trial % 2 else None
+        got = Tm.agreement_at(grid, tmpl, s_c, cfg, view)
+        kern = Tm.kernel_of(*Tm.template_maps(tmpl, 0.01, 20, cfg.ignore_below_m, view))
+        pad = kern.width_cells
+        k = round((s_c - tmpl.width / 2 - grid.s0) / grid.cell) + pad
+        ag, cov = Tm._scores(Tm._grid_integrals(grid, 20, pad), ncol + 2 * pad, kern)
+        if 0 <= k < len(ag):
+            assert got == (float(ag[k]), float(cov[k])), trial
+        else:
+            outside += 1
+            assert got == (0.0, 0.0)
+    assert 0 < outside < 60

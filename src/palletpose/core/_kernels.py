@@ -85,6 +85,7 @@ __all__ = [
     "lattice_above",
     "lattice_median",
     "lattice_pixels",
+    "map_rects",
     "median",
     "median_at",
     "msac_costs",
@@ -93,12 +94,14 @@ __all__ = [
     "pixel_points",
     "polish_face",
     "quad_row_bounds",
+    "rail_run",
     "rank_peaks",
     "ray_crossings",
     "refine_floor",
     "refit_columns",
     "score_templates",
     "sor_keep_low",
+    "template_maps_of",
     "template_scores",
     "voxel_keys",
     "voxel_reduce",
@@ -2545,6 +2548,148 @@ if HAVE_NUMBA:
         return float(best) * cell if best >= 0 else 0.0
 
     @njit
+    def rail_run(S, T, B, r0, r1, k0, k1, best_w, cell):  # pragma: no cover - compiled
+        """``template.rail_gap`` on one rail, rows [r0, r1) and columns [k0, k1) of the solid
+        ``S``, through ``T`` and behind-weight ``B`` grids (numpy's row order of summation):
+        the widest open run wider than ``best_w`` with measured returns seen through over a
+        third of it and no solid column between it and an end of the span, as (width, side,
+        column where the face ends, relative to k0); (-1, 0, 0) if none."""
+        n = k1 - k0
+        solid = np.empty(n, np.bool_)
+        open_ = np.empty(n, np.bool_)
+        seen = np.empty(n, np.bool_)
+        for j in range(n):
+            s = 0.0
+            t = 0.0
+            b = 0.0
+            for r in range(r0, r1):
+                s += S[r, k0 + j]
+                t += T[r, k0 + j]
+                b += B[r, k0 + j]
+            solid[j] = s > t and s > 0.25
+            open_[j] = not solid[j] and t > 0.25
+            seen[j] = b > s and b > 0.25
+        # solid columns at or after each column, and before it
+        first_solid = n
+        last_solid = -1
+        for j in range(n):
+            if solid[j]:
+                if first_solid == n:
+                    first_solid = j
+                last_solid = j
+        out_w = -1.0
+        side = 0
+        at = 0
+        j = 0
+        while j < n:
+            if not open_[j]:
+                j += 1
+                continue
+            a = j
+            while j < n and open_[j]:
+                j += 1
+            b = j
+            width = (b - a) * cell
+            if width <= best_w or width <= out_w:
+                continue
+            cnt = 0
+            for q in range(a, b):
+                cnt += seen[q]
+            if 3 * cnt < b - a:
+                continue
+            if last_solid < b:  # nothing solid from b on: the face ends at column a
+                out_w, side, at = width, 1, a
+            elif first_solid >= a:
+                out_w, side, at = width, -1, b
+        return out_w, side, at
+
+    @njit
+    def _overlap_into(out, edges, a, b):  # pragma: no cover - compiled
+        """``catalogue.cell_overlap(edges, a, b)`` into ``out``."""
+        for i in range(len(edges) - 1):
+            out[i] = max(min(edges[i + 1], b) - max(edges[i], a), 0.0) / (edges[i + 1] - edges[i])
+
+    @njit
+    def template_maps_of(
+        solids, bands, width, height, cell, nrow, ncol, ignore_below
+    ):  # pragma: no cover - compiled
+        """``template.template_maps`` of a template whose solid rectangles (s0, s1, h0, h1)
+        are the rows of ``solids``, with the view's smear ``bands`` (rows likewise; none: no
+        smear): the rounded map T and the weights w, as numpy computes them."""
+        s_edges = np.empty(ncol + 1)
+        for i in range(ncol + 1):
+            s_edges[i] = -width / 2 + cell * i
+        h_edges = np.empty(nrow + 1)
+        for i in range(nrow + 1):
+            h_edges[i] = cell * i
+        fs = np.empty(ncol)
+        fh = np.empty(nrow)
+        R = np.zeros((nrow, ncol))
+        for q in range(solids.shape[0]):
+            _overlap_into(fs, s_edges, solids[q, 0], solids[q, 1])
+            _overlap_into(fh, h_edges, solids[q, 2], solids[q, 3])
+            for r in range(nrow):
+                for c in range(ncol):
+                    R[r, c] += fh[r] * fs[c]
+        M = np.zeros((nrow, ncol))
+        for q in range(bands.shape[0]):
+            _overlap_into(fs, s_edges, bands[q, 0], bands[q, 1])
+            _overlap_into(fh, h_edges, bands[q, 2], bands[q, 3])
+            for r in range(nrow):
+                for c in range(ncol):
+                    M[r, c] = max(M[r, c], fh[r] * fs[c])
+        T = np.empty((nrow, ncol))
+        w = np.empty((nrow, ncol))
+        for r in range(nrow):
+            hc = 0.5 * (h_edges[r] + h_edges[r + 1])
+            for c in range(ncol):
+                sc = 0.5 * (s_edges[c] + s_edges[c + 1])
+                t = min(max(R[r, c], 0.0), 1.0)
+                care = hc >= ignore_below and hc <= height and sc <= width / 2
+                sharp = min(t, 1.0 - t) < 0.25
+                wv = 1.0 if care and sharp else 0.0
+                if bands.shape[0]:
+                    wv = wv * (1.0 - (1.0 if M[r, c] > 0.3 else 0.0))
+                T[r, c] = np.rint(t)
+                w[r, c] = wv
+        return T, w
+
+    @njit
+    def map_rects(X):  # pragma: no cover - compiled
+        """``template._rects_of``: bands of identical rows, each split into runs of equal
+        value, zero runs dropped: (r0, r1, c0, c1, value) arrays, row-major."""
+        nr, nc = X.shape
+        r0 = np.empty(nr * nc, np.int64)
+        r1 = np.empty(nr * nc, np.int64)
+        c0 = np.empty(nr * nc, np.int64)
+        c1 = np.empty(nr * nc, np.int64)
+        val = np.empty(nr * nc)
+        m = 0
+        a = 0
+        while a < nr:
+            b = a + 1
+            while b < nr:
+                same = True
+                for c in range(nc):
+                    if X[b, c] != X[a, c]:
+                        same = False
+                        break
+                if not same:
+                    break
+                b += 1
+            c = 0
+            while c < nc:
+                e = c + 1
+                while e < nc and X[a, e] == X[a, c]:
+                    e += 1
+                if X[a, c] != 0:
+                    r0[m], r1[m], c0[m], c1[m], val[m] = a, b, c, e, X[a, c]
+                    m += 1
+                c = e
+            a = b
+        return r0[:m], r1[:m], c0[:m], c1[:m], val[:m]
+
+    @njit
     def widest_band_gap(s, h, lo, hi):  # pragma: no cover - compiled
         """``detector._widest_pocket_gap``: widest step between sorted ``s`` of the samples
         with ``lo <= h <= hi`` (inf with fewer than two)."""
@@ -2975,7 +3120,8 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
-    widest_opening = widest_band_gap = None  # type: ignore[assignment]
+    widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
+    template_maps_of = map_rects = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]

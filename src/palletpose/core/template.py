@@ -345,6 +345,19 @@ def template_maps(
     """The template's binary map T and its scoring weights w on a grid of ``cell``
     (uncached: for one-off templates such as the generic ones)."""
     q = view.quantized(cell) if view is not None else (0, 0, 1)
+    if _k.HAVE_NUMBA:
+        # One compiled pass (generic templates are new on every face): the same maps.
+        bands = _smear_bands(tmpl, q[0] * cell, q[1] * cell, q[2]) if q[0] or q[1] else []
+        return _k.template_maps_of(
+            np.array([(r.s0, r.s1, r.h0, r.h1) for r in tmpl.solids], np.float64).reshape(-1, 4),
+            np.array(bands, np.float64).reshape(-1, 4),
+            float(tmpl.width),
+            float(tmpl.height),
+            float(cell),
+            nrow,
+            int(np.ceil(tmpl.width / cell - 1e-9)),
+            float(ignore_below),
+        )
     T, w = _template_maps(tmpl, cell, nrow, ignore_below)
     if q[0] or q[1]:
         w = w * (1.0 - smear_mask(tmpl, cell, nrow, q[0] * cell, q[1] * cell, q[2]))
@@ -496,12 +509,11 @@ def prepare_kernels(
     return len(_KERNELS)
 
 
-def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float, side: int) -> F64:
-    """1 on the template cells that noise-smeared surfaces behind the face can reach."""
-    ncol = int(np.ceil(tmpl.width / cell - 1e-9))
-    s_edges = -tmpl.width / 2 + cell * np.arange(ncol + 1)
-    h_edges = cell * np.arange(nrow + 1)
-    m = np.zeros((nrow, ncol))
+def _smear_bands(
+    tmpl: FaceTemplate, dh: float, ds: float, side: int
+) -> list[tuple[float, float, float, float]]:
+    """The face rectangles (s0, s1, h0, h1) that smeared surfaces reach: ``dh`` above each
+    pocket's floor, ``ds`` beside its visible side."""
     bands: list[tuple[float, float, float, float]] = []
     for p in tmpl.pockets:
         if dh > 0:
@@ -510,7 +522,16 @@ def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float,
             bands.append(
                 (p.s0, p.s0 + ds, p.h0, p.h1) if side > 0 else (p.s1 - ds, p.s1, p.h0, p.h1)
             )
-    for s0, s1, h0, h1 in bands:
+    return bands
+
+
+def smear_mask(tmpl: FaceTemplate, cell: float, nrow: int, dh: float, ds: float, side: int) -> F64:
+    """1 on the template cells that noise-smeared surfaces behind the face can reach."""
+    ncol = int(np.ceil(tmpl.width / cell - 1e-9))
+    s_edges = -tmpl.width / 2 + cell * np.arange(ncol + 1)
+    h_edges = cell * np.arange(nrow + 1)
+    m = np.zeros((nrow, ncol))
+    for s0, s1, h0, h1 in _smear_bands(tmpl, dh, ds, side):
         np.maximum(m, np.outer(cell_overlap(h_edges, h0, h1), cell_overlap(s_edges, s0, s1)), out=m)
     return (m > 0.3).astype(np.float64)
 
@@ -583,6 +604,13 @@ def rail_gap(grid: EvidenceGrid, tmpl: FaceTemplate, s_center: float, h_lo: floa
         r0 = max(int(np.ceil(max(h0, h_lo) / c - 1e-9)), 0)
         r1 = min(int(np.floor(h1 / c + 1e-9)), grid.solid.shape[0])
         if r1 <= r0 or k1 <= k0:
+            continue
+        if _k.HAVE_NUMBA:
+            width, side, at = _k.rail_run(
+                grid.solid, grid.through, grid.behind_weight, r0, r1, k0, k1, best.width, c
+            )
+            if side:
+                best = RailGap(width, side, grid.s0 + (k0 + at) * c)
             continue
         S = grid.solid[r0:r1, k0:k1].sum(axis=0)
         B = grid.behind_weight[r0:r1, k0:k1].sum(axis=0)
@@ -750,10 +778,18 @@ def agreement_at(
     pad = kern.width_cells
     k = round((s_center - tmpl.width / 2 - grid.s0) / grid.cell) + pad
     ncol = grid.solid.shape[1] + 2 * pad
-    ag, cov = _scores(_grid_integrals(grid, nrow, pad), ncol, kern)
-    if 0 <= k < len(ag):
-        return float(ag[k]), float(cov[k])
-    return 0.0, 0.0
+    if not 0 <= k < ncol - kern.width_cells + 1:
+        return 0.0, 0.0
+    integrals = _grid_integrals(grid, nrow, pad)
+    if _k.HAVE_NUMBA:
+        # That offset alone: the integral images from column k on, one shift.
+        I_a, I_k = integrals
+        ag1, cov1 = _k.template_scores(
+            I_a.integral[:, k:], I_k.integral[:, k:], kern.boxes, kern.vals, 1, kern.total
+        )
+        return float(ag1[0]), float(cov1[0])
+    ag, cov = _scores(integrals, ncol, kern)
+    return float(ag[k]), float(cov[k])
 
 
 @dataclass(frozen=True)
@@ -795,6 +831,8 @@ def _rects_of(X: F64) -> _Rects:
     if nr == 0 or nc == 0:
         z = np.zeros(0, dtype=np.intp)
         return _Rects(z, z, z, z, np.zeros(0))
+    if _k.HAVE_NUMBA:
+        return _Rects(*_k.map_rects(np.ascontiguousarray(X, dtype=np.float64)))
     new_band = np.ones(nr, dtype=bool)
     new_band[1:] = np.any(X[1:] != X[:-1], axis=1)
     starts = np.flatnonzero(new_band)
