@@ -130,10 +130,18 @@ def _by_range(
 
 
 def _estimate(
-    frame: PreparedFrame, normal: F64, offset: float, source: str, inlier_pts: NDArray
+    frame: PreparedFrame,
+    normal: F64,
+    offset: float,
+    source: str,
+    pts: NDArray,
+    inliers: NDArray[np.bool_],
 ) -> FloorEstimate:
-    """The estimate of a fitted or tracked floor, with the fit's rms and the camera height."""
-    res = inlier_pts @ normal + offset
+    """The estimate of a fitted or tracked floor, with the rms of the ``inliers`` among
+    ``pts`` and the camera height."""
+    # Residuals of all samples, then the inliers' (each row's product is the same): a third
+    # of the cost of copying the inlier rows out first.
+    res = (pts @ normal)[inliers] + offset
     rms = float(np.sqrt(np.mean(res**2))) if len(res) else 0.0
     fl = _describe(normal, offset, source, len(res), rms)
     if not frame.organized:
@@ -430,7 +438,7 @@ def track_floor(
             f" (max {config.track_max_step_m:g})",
             False,
         )
-    return _estimate(frame, normal, offset, "tracked", pts_r[mask_r]), noise
+    return _estimate(frame, normal, offset, "tracked", pts_r, mask_r), noise
 
 
 def noise_about_plane(
@@ -483,4 +491,4 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
     rng = fresh_generator(config.seed, "floor")
     pts = _sample_floor_points(frame, config, rng)
     normal, offset, mask, noise = _fit_floor(pts, frame.up_prior, frame.viewpoint, config, rng)
-    return _estimate(frame, normal, offset, "fitted", pts[mask]), noise
+    return _estimate(frame, normal, offset, "fitted", pts, mask), noise
