@@ -17,7 +17,8 @@ RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``colu
 the samples' thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``),
 ``ray_crossings``, ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template
 ``grid_integrals``, ``score_templates`` (``template_scores``, ``rank_peaks``),
-``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``; pose
+``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``, ``rail_run``, and
+the one-off (generic) templates' ``template_maps_of`` and ``map_rects``; pose
 ``refit_columns``, ``classify_weights``, ``lateral_sse``, ``fine_profile``, ``outer_edge``,
 ``face_shares``; and ``median``, ``median_at`` (a quickselect with branch-free partitions,
 from 256 values between two pivots of a sample, which every kernel's median uses) and
