@@ -16,6 +16,12 @@ exponential) and should change nothing else: detections must agree in type, face
 and rejection records in stage, reason and candidate, frame by frame; poses, pockets, widths,
 yaws and rejection values within ``M`` (metres, degrees, the value's own unit). It reports the
 largest differences it saw, and exits with status 1 on any frame outside them.
+
+Run ``compare`` twice after a change to the compiled kernels: numba's code as compiled in the
+process that first needs it and as loaded from its cache afterwards can round differently in
+the last bits (poses within ~4e-14 m; the same outcomes), so the first run after a change may
+report differences that the second does not. Compare like with like (both runs from a warm
+cache).
 """
 
 from __future__ import annotations

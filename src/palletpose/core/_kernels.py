@@ -2611,6 +2611,25 @@ if HAVE_NUMBA:
             out[i] = max(min(edges[i + 1], b) - max(edges[i], a), 0.0) / (edges[i + 1] - edges[i])
 
     @njit
+    def _rect_coverage(rects, s_edges, h_edges, take_max):  # pragma: no cover - compiled
+        """Each cell's share covered by the rectangles (s0, s1, h0, h1) in ``rects``, summed
+        over them in order (numpy's ``+=`` of their outer products) or, with ``take_max``,
+        the largest (``np.maximum``)."""
+        ncol = len(s_edges) - 1
+        nrow = len(h_edges) - 1
+        fs = np.empty(ncol)
+        fh = np.empty(nrow)
+        out = np.zeros((nrow, ncol))
+        for q in range(rects.shape[0]):
+            _overlap_into(fs, s_edges, rects[q, 0], rects[q, 1])
+            _overlap_into(fh, h_edges, rects[q, 2], rects[q, 3])
+            for r in range(nrow):
+                for c in range(ncol):
+                    v = fh[r] * fs[c]
+                    out[r, c] = max(out[r, c], v) if take_max else out[r, c] + v
+        return out
+
+    @njit
     def template_maps_of(
         solids, bands, width, height, cell, nrow, ncol, ignore_below
     ):  # pragma: no cover - compiled
@@ -2623,22 +2642,8 @@ if HAVE_NUMBA:
         h_edges = np.empty(nrow + 1)
         for i in range(nrow + 1):
             h_edges[i] = cell * i
-        fs = np.empty(ncol)
-        fh = np.empty(nrow)
-        R = np.zeros((nrow, ncol))
-        for q in range(solids.shape[0]):
-            _overlap_into(fs, s_edges, solids[q, 0], solids[q, 1])
-            _overlap_into(fh, h_edges, solids[q, 2], solids[q, 3])
-            for r in range(nrow):
-                for c in range(ncol):
-                    R[r, c] += fh[r] * fs[c]
-        M = np.zeros((nrow, ncol))
-        for q in range(bands.shape[0]):
-            _overlap_into(fs, s_edges, bands[q, 0], bands[q, 1])
-            _overlap_into(fh, h_edges, bands[q, 2], bands[q, 3])
-            for r in range(nrow):
-                for c in range(ncol):
-                    M[r, c] = max(M[r, c], fh[r] * fs[c])
+        R = _rect_coverage(solids, s_edges, h_edges, False)  # the raster: shares summed
+        M = _rect_coverage(bands, s_edges, h_edges, True)  # the smear: the largest share
         T = np.empty((nrow, ncol))
         w = np.empty((nrow, ncol))
         for r in range(nrow):
