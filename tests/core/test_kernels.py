@@ -498,6 +498,27 @@ def test_band_choice_matches_numpy(monkeypatch, refs, scalar):
         assert x.dtype == y.dtype and np.array_equal(x, y), f
 
 
+def test_band_choice_compiles_once_whatever_the_band_holds():
+    # A frame with one band point or none (docking up close) must not compile a second
+    # signature mid-stream: the heights' column view is contiguous then, and is not otherwise.
+    from palletpose.config import BandConfig
+    from palletpose.core import band as B
+    from palletpose.core.floor import FloorNoise
+
+    rng = np.random.default_rng(17)
+    cfg = BandConfig()
+    refs = np.zeros(1, np.float32)
+    noise = FloorNoise(0.0015, 0.0012)
+    seen = set()
+    for n in (0, 1, 2, 500):
+        level = rng.uniform([0, -2, 0.0], [6, 2, 0.2], (n, 3)).astype(np.float32)
+        r = rng.uniform(0.3, 6.0, n).astype(np.float32)
+        rows, cols = rng.integers(0, 480, n), rng.integers(0, 848, n)
+        B._per_reference(level, r, rows, cols, level[:, 2], refs, noise, cfg)
+        seen.update(K.band_keep.signatures)
+    assert len(seen) == 1, seen
+
+
 @pytest.mark.parametrize("stride", [1, 2, 3])
 @pytest.mark.parametrize("separable", [True, False])
 def test_band_select_keeps_the_pixels_the_arithmetic_keeps(frame, stride, separable):

@@ -171,7 +171,9 @@ def _per_reference(level, rng, rows, cols, hh, refs, noise, band_cfg) -> BandPoi
         # The same float32 arithmetic numpy does below (FloorNoise's Python floats meet
         # float32 arrays).
         ref_of = _k.band_keep(
-            hh,
+            # contiguous always: a column view of one or no rows would be, and would compile
+            # a second signature mid-stream (~0.2 s, the first time after an install)
+            np.ascontiguousarray(hh),
             rng,
             refs,
             f32(noise.c0),

@@ -782,11 +782,12 @@ def agreement_at(
         return 0.0, 0.0
     integrals = _grid_integrals(grid, nrow, pad)
     if _k.HAVE_NUMBA:
-        # That offset alone: the integral images from column k on, one shift.
+        # That offset alone: the rectangles moved k columns, one shift (the same sums, and
+        # the compiled signature of the full scores).
         I_a, I_k = integrals
-        ag1, cov1 = _k.template_scores(
-            I_a.integral[:, k:], I_k.integral[:, k:], kern.boxes, kern.vals, 1, kern.total
-        )
+        boxes = kern.boxes.copy()
+        boxes[:, 2:4] += k
+        ag1, cov1 = _k.template_scores(I_a.integral, I_k.integral, boxes, kern.vals, 1, kern.total)
         return float(ag1[0]), float(cov1[0])
     ag, cov = _scores(integrals, ncol, kern)
     return float(ag[k]), float(cov[k])
