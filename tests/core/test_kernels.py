@@ -1413,3 +1413,23 @@ def test_agreement_at_one_offset_is_that_of_the_full_scores():
             outside += 1
             assert got == (0.0, 0.0)
     assert 0 < outside < 60
+
+
+def test_rare_template_paths_are_loaded_with_the_detector():
+    # A generic template's placement and the rail-gap check run now and then on a stream:
+    # their compiled code is loaded when the detector is built, not by the first frame that
+    # needs it (which would stall mid-stream).
+    from palletpose.config import TemplateConfig
+    from palletpose.core import template as Tm
+
+    tmpl = _catalogue_templates()[0]  # builds a detector
+    kernels = (K.template_maps_of, K.map_rects, K.template_scores, K.rail_run, K.check_parts)
+    before = [len(k.signatures) for k in kernels]
+    assert all(before)
+    rng = np.random.default_rng(24)
+    solid, through = rng.uniform(0, 1, (20, 150)), rng.uniform(0, 1, (20, 150))
+    grid = Tm.EvidenceGrid(solid, through, -0.7, 0.01, through * 0.1, through)
+    cfg = TemplateConfig()
+    Tm.match_at(grid, tmpl, 0.1, cfg, Tm.ViewSmear(0.02, 0.03, -1))
+    Tm.rail_gap(grid, tmpl, 0.1, cfg.ignore_below_m)
+    assert [len(k.signatures) for k in kernels] == before

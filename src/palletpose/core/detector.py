@@ -55,6 +55,7 @@ from palletpose.core.template import (
     classified_grid,
     classify,
     generic_template,
+    load_rare_kernels,
     match_at,
     match_templates,
     prepare_kernels,
@@ -197,6 +198,7 @@ class PalletDetector:
         # set): the first frames at a new viewing angle would otherwise each pay for theirs.
         tc = self.config.template
         prepare_kernels(self.templates, tc.cell_m, _grid_rows(tc.cell_m), tc.ignore_below_m)
+        load_rare_kernels(self.templates, tc, _grid_rows(tc.cell_m))
         self.reset()
 
     def reset(self) -> None:

@@ -37,6 +37,7 @@ __all__ = [
     "classify",
     "evidence_grid",
     "generic_template",
+    "load_rare_kernels",
     "match_at",
     "match_templates",
     "rail_gap",
@@ -507,6 +508,24 @@ def prepare_kernels(
         if key not in _LIST_KERNELS:
             _LIST_KERNELS[key] = _list_entry(templates, cell, nrow, ignore_below, q)
     return len(_KERNELS)
+
+
+_RARE_LOADED = False
+
+
+def load_rare_kernels(templates: list[FaceTemplate], config: TemplateConfig, nrow: int) -> None:
+    """Load (or, the first time after an install, compile) the compiled code of the paths a
+    stream takes only now and then, once per process: a placement judged on its own (generic
+    templates) and the rail-gap check. Otherwise the first frame to need them pays for it
+    mid-stream (~15 ms from numba's cache, ~1 s compiling)."""
+    global _RARE_LOADED
+    if _RARE_LOADED or not _k.HAVE_NUMBA or not templates:
+        return
+    zeros = np.zeros((nrow, 8))
+    grid = EvidenceGrid(zeros, zeros.copy(), -0.04, config.cell_m, zeros.copy(), zeros.copy())
+    match_at(grid, templates[0], 0.0, config, ViewSmear(config.cell_m, config.cell_m))
+    rail_gap(grid, templates[0], 0.0, config.ignore_below_m)
+    _RARE_LOADED = True
 
 
 def _smear_bands(
