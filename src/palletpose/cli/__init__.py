@@ -27,6 +27,7 @@ _COMMAND_MODULES = (
     "palletpose.cli.evaluate_cmd",
     "palletpose.cli.bench_cmd",
     "palletpose.cli.info_cmd",
+    "palletpose.cli.warmup_cmd",
 )
 
 
