@@ -156,3 +156,27 @@ def test_approximate_sync() -> None:
     for t in (500, 510, 520):
         s.add_depth(t, t)
     assert s.take_dropped() == [(500, "queue full while waiting for camera_info")]
+
+
+def test_a_node_warms_up_its_own_detector_unless_told_not_to(factory, monkeypatch) -> None:
+    import palletpose.warmup as W
+
+    runs: list[object] = []
+    real = W.warm_up
+
+    def spy(config=None):
+        runs.append(config)
+        return real(config)
+
+    monkeypatch.setattr(W, "warm_up", spy)
+    logs: list[tuple[str, str]] = []
+    node = DetectorNode({}, factory, log=lambda lv, m: logs.append((lv, m)))
+    assert runs == [node.config]  # with the node's own config (floor.track on)
+    assert node.config.floor.track
+    from palletpose.core import _kernels as K
+
+    if K.HAVE_NUMBA:
+        assert any(lv == "info" and m.startswith("warmed up: ") for lv, m in logs), logs
+    DetectorNode({"warmup": False}, factory)
+    DetectorNode({}, factory, detector=PalletDetector())  # a detector given: the caller's
+    assert len(runs) == 1

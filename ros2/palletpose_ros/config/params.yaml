@@ -18,6 +18,7 @@ palletpose:
     pose_topic: ~/pose
     markers_topic: ~/markers
     diagnostics_topic: /diagnostics
+    warmup: true
     detector:
       points:
         depth_min_m: 0.3

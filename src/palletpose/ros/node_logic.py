@@ -87,6 +87,12 @@ class DetectorNode:
         self.factory = factory
         self.tf_lookup = tf_lookup
         self.log = log or _no_log
+        if detector is None and self.params.warmup:
+            from palletpose.warmup import warm_up
+
+            w = warm_up(self.config)
+            if w.compiled:
+                self.log("info", f"warmed up: {w.frames} frames in {w.seconds:.1f} s")
         self.detector = detector or PalletDetector(self.config)
         self.sync = ApproximateSync(int(self.params.sync_slop_s * 1e9), self.params.sync_queue)
         self.stats = NodeStats()

@@ -52,6 +52,11 @@ class NodeParams(BaseModel):
     pose_topic: str = "~/pose"
     markers_topic: str = "~/markers"
     diagnostics_topic: str = "/diagnostics"
+    warmup: bool = Field(
+        True,
+        description="run every detector path once at start-up (palletpose warmup, ~1 s once"
+        " the code is cached): no compile stall on the first frame that takes a rare path",
+    )
 
     @field_validator("input")
     @classmethod
