@@ -40,6 +40,7 @@ def _paths(
     """(config, frames) pairs whose frames take the detector's paths: a fitted and a known
     floor, a distorted camera, a tracked floor (fitted, tracked, held out of view), a camera
     cloud, and frames with a nearly empty height band or no valid depth."""
+    from palletpose.core.points import prepare_frame
     from palletpose.sim import demo_frame
 
     sim = demo_frame(seed=0)
@@ -52,11 +53,10 @@ def _paths(
     sparse = np.zeros_like(depth)
     sparse[h // 2, ::97] = depth[h // 2, ::97]  # a handful of pixels: a band of one or none
     intr = fitted.intrinsics
-    v, u = np.mgrid[0:h, 0 : depth.shape[1]]
-    x = (u - intr.cx) / intr.fx * depth
-    y = (v - intr.cy) / intr.fy * depth
-    pts = np.stack([x, y, depth], axis=-1)[::2, ::2].reshape(-1, 3).astype(np.float32)
-    pts = pts[depth[::2, ::2].reshape(-1) > 0]
+    # the frame as a camera cloud: every other valid pixel, back-projected as the detector does
+    prep = prepare_frame(fitted, config.points)
+    rr, cc = np.nonzero(depth[::2, ::2] > 0)
+    pts = prep.points_at(2 * rr, 2 * cc).astype(np.float32)
     # plumb_bob distortion: per-pixel ray tables and the projected evidence regions
     distorted = replace(fitted, intrinsics=replace(intr, distortion=(0.02, -0.01, 0.0, 0.0, 0.0)))
     tracked = config.model_copy(update={"floor": config.floor.model_copy(update={"track": True})})

@@ -14,6 +14,7 @@ from palletpose.warmup import warm_up
 
 @pytest.mark.skipif(not K.HAVE_NUMBA, reason="numba is not installed (extra 'fast')")
 def test_a_tracked_approach_and_clouds_compile_nothing_after_the_warm_up():
+    from palletpose.core.points import prepare_frame
     from palletpose.sim.sensors import get_sensor
     from palletpose.sim.trajectory import approach_frames
     from palletpose.types import PointCloudFrame
@@ -30,12 +31,11 @@ def test_a_tracked_approach_and_clouds_compile_nothing_after_the_warm_up():
     for f in frames:
         found += len(tracked.detect(f.to_depth_frame(mount=False)).detections) > 0
         fitted.detect(f.to_depth_frame(mount=True))
-    # the first frame as a camera cloud (every third pixel back-projected)
+    # the first frame as a camera cloud (every third valid pixel back-projected)
     df = frames[0].to_depth_frame(mount=False)
-    intr, z = df.intrinsics, df.depth[::3, ::3]
-    v, u = np.mgrid[0 : df.depth.shape[0] : 3, 0 : df.depth.shape[1] : 3]
-    cloud = np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], axis=-1)
-    fitted.detect(PointCloudFrame(cloud[z > 0].astype(np.float32)))
+    rr, cc = np.nonzero(df.depth[::3, ::3] > 0)
+    cloud = prepare_frame(df, DetectorConfig().points).points_at(3 * rr, 3 * cc)
+    fitted.detect(PointCloudFrame(cloud.astype(np.float32)))
     assert found >= 4  # the run saw its pallet: the paths were the detector's usual ones
     assert jit_signatures() == before
 
