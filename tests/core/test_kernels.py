@@ -162,10 +162,42 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
         monkeypatch.setattr(K, "HAVE_NUMBA", numba)
         got.append(F._fit_floor(pts, prep.up_prior, prep.viewpoint, cfg, np.random.default_rng(9)))
     (na, oa, ma, fa), (nb, ob, mb, fb) = got
-    assert len(seeds) == 6 and seeds[:3] == seeds[3:]  # three distinct seeds, the same ones
+    # the same distinct seeds (at most three) refined on both paths
+    half = len(seeds) // 2
+    assert len(seeds) % 2 == 0 and 1 <= half <= 3 and seeds[:half] == seeds[half:]
     assert np.allclose(na, nb, atol=1e-12) and abs(oa - ob) < 1e-12
     assert np.array_equal(ma, mb)
     assert abs(fa.c0 - fb.c0) < 1e-12 and abs(fa.c2 - fb.c2) < 1e-12
+
+
+def test_floor_seeds_of_one_basin_are_refined_once(monkeypatch):
+    # Three hypotheses: the floor, the floor 4 mm higher (its inliers within the 2 cm gate are
+    # the same points, so its first refit is the same plane) and a board 5 cm up. The second
+    # is dropped, on both paths; the board, a different plane, is kept.
+    from palletpose.core import floor as F
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform([-1.5, 0.8], [1.5, 4.0], size=(2000, 2))
+    pts = np.column_stack([xy, rng.normal(0.0, 0.002, 2000)])
+    pts[:400, 2] += 0.05  # the board
+    vp = np.array([0.0, 0.0, 1.0])
+    order = np.argsort(np.linalg.norm(pts - vp, axis=1), kind="stable")
+    pts = np.ascontiguousarray(pts[order])
+    thr = np.full(len(pts), 0.02)
+    up = np.array([0.0, 0.0, 1.0])
+    n = np.ascontiguousarray(np.tile(up, (3, 1)))
+    off = np.array([0.0, -0.004, -0.05])
+    got = []
+    for numba in (True, False):
+        monkeypatch.setattr(K, "HAVE_NUMBA", numba)
+        if numba:
+            seeds = K.floor_distinct_fits(
+                pts, thr, n, off, np.array([0, 1, 2]), up, vp, F._COS_SAME_FIT, F._H_SAME_FIT
+            )
+            got.append([int(k) for k in seeds])
+        else:
+            got.append(F._distinct_seeds(pts, thr, n, off, [0, 1, 2], up, vp))
+    assert got == [[0, 2], [0, 2]]
 
 
 def test_floor_lowest_prefers_a_parallel_plane_clearly_below():

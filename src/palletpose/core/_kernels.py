@@ -1014,6 +1014,49 @@ if HAVE_NUMBA:
         return c0, c2, cnt, np.sqrt(ss / cnt) if cnt else 0.0
 
     @njit
+    def floor_distinct_fits(
+        pts, thresh, n, off, seeds, up, vp, cos_same, h_same
+    ):  # pragma: no cover
+        """``floor._distinct_seeds``: the ``seeds`` whose first refit (the unweighted least
+        squares on the hypothesis' inliers within ``thresh``, as ``refine_floor`` starts)
+        differs from that of every seed kept before it, in tilt (cosine below ``cos_same``)
+        or in the viewpoint's height above it (more than ``h_same``)."""
+        N = pts.shape[0]
+        px = np.empty(N)
+        py = np.empty(N)
+        pz = np.empty(N)
+        for i in range(N):
+            px[i] = pts[i, 0]
+            py[i] = pts[i, 1]
+            pz[i] = pts[i, 2]
+        w = np.ones(N)
+        mask = np.empty(N, np.bool_)
+        S = len(seeds)
+        keep = np.empty(S, np.int64)
+        fits = np.empty((S, 3))
+        heights = np.empty(S)
+        m = 0
+        for t in range(S):
+            k = seeds[t]
+            a0, a1, a2, o = n[k, 0], n[k, 1], n[k, 2], off[k]
+            for i in range(N):
+                mask[i] = abs(px[i] * a0 + py[i] * a1 + pz[i] * a2 + o) <= thresh[i]
+            nn, oo = _floor_lsq_soa(px, py, pz, mask, w, up)
+            h = oo + (nn[0] * vp[0] + nn[1] * vp[1] + nn[2] * vp[2])
+            same = False
+            for j in range(m):
+                dot = nn[0] * fits[j, 0] + nn[1] * fits[j, 1] + nn[2] * fits[j, 2]
+                if dot >= cos_same and abs(h - heights[j]) <= h_same:
+                    same = True
+                    break
+            if not same:
+                keep[m] = k
+                fits[m] = nn
+                heights[m] = h
+                m += 1
+        return keep[:m]
+
+    @njit
     def floor_seeds(n, off, order, best, count, cos_max, off_tol):  # pragma: no cover
         """``floor._fit_floor``'s refinement seeds: ``best``, then hypotheses in ``order``
         (ascending cost) that differ from every seed so far in tilt (cosine below

@@ -37,6 +37,10 @@ __all__ = [
 F64 = NDArray[np.float64]
 _COS_HALF_DEG = float(np.cos(np.radians(0.5)))  # refinement seeds differ by more in tilt
 _COS_2_DEG = float(np.cos(np.radians(2.0)))  # a plane this parallel to the best may replace it
+# Seeds whose first refits agree this closely (tilt, viewpoint height) refine to the same
+# plane: on the benchmark frames, always within 0.01 deg and 0.1 mm of each other.
+_COS_SAME_FIT = float(np.cos(np.radians(0.05)))
+_H_SAME_FIT = 0.001
 
 
 class FloorFitError(RuntimeError):
@@ -248,6 +252,7 @@ def _fit_floor(
             seeds.append(k)
     # Refinement works on the points in range order: no sort per iteration.
     order_r, pts_r, rng_r, thr_r = by_range
+    seeds = _distinct_seeds(pts_r, thr_r, n, off, seeds, up_prior, viewpoint)
     refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
     pts, rng_pts = pts_r, rng_r
     noise0 = refined[0][3]
@@ -294,10 +299,38 @@ def _fit_floor_compiled(
     best = _k.floor_lowest(n, off, counts, best, vp, _COS_2_DEG)
     seeds = _k.floor_seeds(n, off, np.argsort(cost), best, 3, _COS_HALF_DEG, 0.01)
     order_r, pts_r, rng_r, thr_r = by_range
+    seeds = _k.floor_distinct_fits(pts_r, thr_r, n, off, seeds, up, vp, _COS_SAME_FIT, _H_SAME_FIT)
     normal, offset, mask, c0, c2 = _k.floor_refine_pick(
         pts_r, rng_r, thr_r, n, off, seeds, up, vp, _COS_2_DEG, order_r
     )
     return normal, float(offset), mask, FloorNoise(float(c0), float(c2))
+
+
+def _distinct_seeds(
+    pts: NDArray,
+    thresh: NDArray,
+    n: F64,
+    off: F64,
+    seeds: list[int],
+    up_prior: F64,
+    viewpoint: F64,
+) -> list[int]:
+    """The refinement ``seeds`` (hypotheses ``n``, ``off``) whose first refit differs from
+    that of every seed kept before it: the unweighted least-squares plane on the hypothesis'
+    inliers, which :func:`_refine_floor` starts from. Seeds whose first refits agree within
+    0.05 deg and 1 mm (viewpoint height) have fallen into the same basin; refining them again
+    costs a seed and gives the same floor."""
+    kept: list[int] = []
+    fits: list[tuple[F64, float]] = []
+    for k in seeds:
+        mask = np.abs(pts @ n[k] + off[k]) <= thresh
+        nn, oo = _lsq_plane(pts[mask], up_prior, np.ones(int(mask.sum())))
+        h = oo + float(nn @ viewpoint)
+        if any(nn @ f >= _COS_SAME_FIT and abs(h - fh) <= _H_SAME_FIT for f, fh in fits):
+            continue
+        kept.append(k)
+        fits.append((nn, h))
+    return kept
 
 
 def _refine_floor(
