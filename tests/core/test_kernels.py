@@ -1465,3 +1465,20 @@ def test_rare_template_paths_are_loaded_with_the_detector():
     Tm.match_at(grid, tmpl, 0.1, cfg, Tm.ViewSmear(0.02, 0.03, -1))
     Tm.rail_gap(grid, tmpl, 0.1, cfg.ignore_below_m)
     assert [len(k.signatures) for k in kernels] == before
+
+
+def test_stable_order_is_numpys_stable_argsort():
+    # Ranges with ties (rounded, a block of equal values), a single value, none; and the
+    # inputs it leaves to numpy: a NaN, an infinity, all values equal.
+    rng = np.random.default_rng(11)
+    cases = [rng.uniform(0.3, 7.0, 3000), np.round(rng.uniform(0.3, 7.0, 2000), 2)]
+    x = rng.uniform(0.5, 6.0, 1500)
+    x[:500] = x[0]  # one bucket of 500: more moves than the pass allows, or sorted as numpy
+    cases += [x, np.array([2.5]), np.empty(0)]
+    for x in cases:
+        done, order = K.stable_order(x)
+        if done:
+            assert np.array_equal(order, np.argsort(x, kind="stable"))
+    assert K.stable_order(cases[0])[0] and K.stable_order(cases[1])[0]
+    for bad in (np.array([1.0, np.nan, 2.0]), np.array([1.0, np.inf, 2.0]), np.full(10, 3.0)):
+        assert not K.stable_order(bad)[0]

@@ -2822,6 +2822,64 @@ if HAVE_NUMBA:
             thr[i] = inlier_m + quad * (rng[i] * rng[i])
         return rng, thr
 
+    @njit_exact_vec
+    def stable_order(x):  # pragma: no cover - compiled
+        """``np.argsort(x, kind="stable")`` of finite values spread over an interval (the
+        floor samples' ranges): a counting sort into as many buckets as values (a monotone
+        key; index order within a bucket), then one insertion pass, as values are out of
+        order only within their bucket (equal values keep their index order). Returns (done,
+        order); not done (a value not finite, all equal, or so many in a few buckets that the
+        pass would take more than 32 moves a value) the caller sorts with numpy."""
+        n = len(x)
+        order = np.empty(n, np.int64)
+        if n < 2:
+            for i in range(n):
+                order[i] = i
+            return True, order
+        lo = x[0]
+        hi = x[0]
+        nonfinite = 0.0  # NaN once any value is NaN or infinite
+        for i in range(n):
+            v = x[i]
+            nonfinite += v * 0.0
+            lo = min(lo, v)
+            hi = max(hi, v)
+        if nonfinite != 0.0 or not hi > lo:
+            return False, order
+        scale = (n - 1) / (hi - lo)
+        key = np.empty(n, np.int32)
+        start = np.zeros(n + 1, np.int32)
+        for i in range(n):
+            k = min(np.int32((x[i] - lo) * scale), n - 1)
+            key[i] = k
+            start[k + 1] += 1
+        for k in range(n):
+            start[k + 1] += start[k]
+        xs = np.empty(n)
+        for i in range(n):
+            k = key[i]
+            j = start[k]
+            order[j] = i
+            xs[j] = x[i]
+            start[k] = j + 1
+        moves = 0
+        for j in range(1, n):
+            v = xs[j]
+            if xs[j - 1] <= v:
+                continue
+            t = order[j]
+            m = j - 1
+            while m >= 0 and xs[m] > v:
+                xs[m + 1] = xs[m]
+                order[m + 1] = order[m]
+                m -= 1
+            moves += j - 1 - m
+            if moves > 32 * n:
+                return False, order
+            xs[m + 1] = v
+            order[m + 1] = t
+        return True, order
+
     @njit
     def floor_by_range(pts, rng, thr, order):  # pragma: no cover - compiled
         """``floor._by_range``: points, ranges and inlier distances in ``order``."""

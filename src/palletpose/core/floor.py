@@ -113,7 +113,9 @@ def _ranged(
             float(config.inlier_m),
             float(config.inlier_quadratic),
         )
-        order = stable_argsort(rng_pts)  # numpy's sort: several times numba's
+        done, order = _k.stable_order(rng_pts)
+        if not done:
+            order = stable_argsort(rng_pts)
         return (rng_pts, thresh), (order, *_k.floor_by_range(pts, rng_pts, thresh, order))
     rng_pts, thresh = _range_and_threshold(pts, viewpoint, config)
     return (rng_pts, thresh), _by_range(pts, rng_pts, thresh)
