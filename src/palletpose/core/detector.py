@@ -1157,8 +1157,9 @@ def _in_body(pts: F64, d: Detection, depth: float, front: float) -> NDArray[np.b
     """Which camera-frame points lie in the box of detection ``d``'s pallet: from ``front``
     behind its face to ``depth`` + 5 cm, its width + 5 cm each side, 0.2 m about its
     mid-height origin."""
-    T_pc = np.linalg.inv(d.T_camera_pallet)
-    p = pts @ T_pc[:3, :3].T + T_pc[:3, 3]
+    # The rigid inverse (R^T (p - t)) written out: np.linalg.inv costs several times more.
+    T = np.asarray(d.T_camera_pallet, dtype=np.float64)
+    p = (pts - T[:3, 3]) @ T[:3, :3]
     return (
         (p[:, 0] > front)
         & (p[:, 0] < depth + 0.05)
