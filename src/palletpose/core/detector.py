@@ -84,6 +84,13 @@ _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that p
 _SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
 _OVERLAP_SHARE = 0.2  # coplanar faces overlapping sideways by more of the narrower: one face
 _RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended there
+# A weaker plane of a cluster parallel to a stronger one that was rejected, within this angle
+# and offset, whose voxels are spread (no face-wide window holds this share of them) and
+# sparse (fewer than this many a voxel column of its span) is that plane's depth-noise fringe.
+_FRINGE_MAX_ANGLE_COS = float(np.cos(np.radians(3.0)))
+_FRINGE_MAX_OFFSET_M = 0.15
+_FRINGE_WINDOW_SHARE = 0.5
+_FRINGE_COLUMN_DENSITY = 0.6
 _OPENING_BANDS = ((0.03, 0.05), (0.05, 0.09))  # m above the base: where every pocket is open
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
@@ -193,6 +200,8 @@ class PalletDetector:
             t.faces[f] for t in self.pallet_types for f in ("short", "long") if t.faces[f].pockets
         ]
         self._types_by_name = {t.name: t for t in self.pallet_types}
+        # A window as wide as the widest face (and a margin) holds a face's voxels.
+        self._fringe_window = max((t.width for t in self.templates), default=1.22) + 0.03
         self._depth_by_face = _deepest_alike(self.pallet_types)
         # Scoring kernels for every view level up front (~0.2 s once per process and template
         # set): the first frames at a new viewing angle would otherwise each pay for theirs.
@@ -259,8 +268,25 @@ class PalletDetector:
             for reason, value, thr in notes:
                 rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center()))
             in_cluster: list[Detection] = []
+            rejected_planes: list[FacePlane] = []  # examined here and not detected
             for plane in planes:
                 members = idx_keep[plane.inliers]
+                fringe = _noise_fringe(
+                    plane, cent[members], rejected_planes, self._fringe_window, cfg.cluster.voxel_m
+                )
+                if fringe is not None:
+                    rejected.append(
+                        Rejection(
+                            "face_ransac",
+                            "plane is the depth-noise fringe of a stronger parallel plane"
+                            " (share of its voxels in the densest face-wide window)",
+                            fringe,
+                            _FRINGE_WINDOW_SHARE,
+                            cl.index,
+                            center(),
+                        )
+                    )
+                    continue
                 settled = [d for d in in_cluster if _settles_face(d)]
                 if settled:
                     # Weaker planes of a cluster are mostly a detected pallet's own block
@@ -289,6 +315,8 @@ class PalletDetector:
                 for d in dets:
                     if all(np.linalg.norm(d.face_center - o.face_center) > 0.3 for o in in_cluster):
                         in_cluster.append(d)
+                if not dets:
+                    rejected_planes.append(plane)
                 rejected.extend(rejs)
             detections.extend(in_cluster)
         detections = _suppress_inside(_suppress_duplicates(detections), self._depth_of)
@@ -738,6 +766,48 @@ def verify_face(
         return support, None
     behind = (ev.dist[in_pocket] < -band) | ~measured[in_pocket]
     return support, float(np.mean(behind))
+
+
+def _noise_fringe(
+    plane: FacePlane,
+    cent_level: NDArray[np.float32],
+    rejected: list[FacePlane],
+    window_m: float,
+    voxel_m: float = 0.02,
+) -> float | None:
+    """The share of ``plane``'s voxels in its densest window ``window_m`` wide, when the plane
+    is the depth-noise fringe of one of the cluster's ``rejected`` (stronger) planes; else None.
+
+    A wall or a rack front seen by a stereo camera is thick with depth noise. Once its plane
+    is taken, the voxels left in front of it and behind it form parallel planes of scattered
+    voxels along the whole structure: each one costs a full face examination (metres wide) and
+    never holds a pallet. A pallet face is compact: its plane's voxels lie within a face-wide
+    window (on the benchmark and range frames at least 79 % of them, 99 % at p1), or, a row of
+    faces, densely. So a plane parallel to a rejected one (within 3 deg and 15 cm) counts as
+    its fringe only when less than half its voxels fall in any window as wide as the widest
+    catalogue face and it has fewer than 0.6 voxels a voxel column of its span.
+    """
+    if not rejected or len(cent_level) < 2:
+        return None
+    n = plane.normal
+    ab = cent_level[:, :2].astype(np.float64)
+    centre = ab.mean(axis=0)
+    near = False
+    for other in rejected:
+        if abs(float(other.normal @ n)) < _FRINGE_MAX_ANGLE_COS:
+            continue
+        if abs(float(other.normal @ centre) + other.offset) <= _FRINGE_MAX_OFFSET_M:
+            near = True
+            break
+    if not near:
+        return None
+    s = np.sort(ab @ plane.lateral)
+    span = float(s[-1] - s[0])
+    if len(s) >= _FRINGE_COLUMN_DENSITY * max(span, window_m) / voxel_m:
+        return None  # dense: a row of faces, or one seen close
+    ends = np.searchsorted(s, s + window_m, side="right")
+    share = float(np.max(ends - np.arange(len(s)))) / len(s)
+    return share if share < _FRINGE_WINDOW_SHARE else None
 
 
 def _face_voxels(
