@@ -89,7 +89,7 @@ _RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended 
 # sparse (fewer than this many a voxel column of its span) is that plane's depth-noise fringe.
 _FRINGE_MAX_ANGLE_COS = float(np.cos(np.radians(3.0)))
 _FRINGE_MAX_OFFSET_M = 0.15
-_FRINGE_WINDOW_SHARE = 0.5
+_FRINGE_WINDOW_SHARE = 0.6
 _FRINGE_COLUMN_DENSITY = 0.6
 _OPENING_BANDS = ((0.03, 0.05), (0.05, 0.09))  # m above the base: where every pocket is open
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
@@ -784,8 +784,9 @@ def _noise_fringe(
     never holds a pallet. A pallet face is compact: its plane's voxels lie within a face-wide
     window (on the benchmark and range frames at least 79 % of them, 99 % at p1), or, a row of
     faces, densely. So a plane parallel to a rejected one (within 3 deg and 15 cm) counts as
-    its fringe only when less than half its voxels fall in any window as wide as the widest
-    catalogue face and it has fewer than 0.6 voxels a voxel column of its span.
+    its fringe only when less than 60 % of its voxels fall in any window as wide as the widest
+    catalogue face and it has fewer than 0.6 voxels a voxel column of its span. On 186
+    simulated pallets before walls (``benchmarks/wall_fringe.py``) no detection changes.
     """
     if not rejected or len(cent_level) < 2:
         return None
