@@ -4,7 +4,9 @@
 
 Per sensor, one pallet on the floor before an 8 m wall: the wall 2.5 / 3.5 / 4.5 m away, the
 pallet's back 0.15 / 0.3 / 0.8 / 1.5 m in front of it, EPAL short and long and ISO 1200×1000
-short faces, yaw −15 / 0 / +15°, camera 0.5 m high pitched 5°, the sensor's noise model.
+short faces, yaw −15 / 0 / +15°, camera 0.5 m high pitched 5°, the sensor's noise model; and
+rows of 2–4 EPALs side by side (short faces in one plane, 5 cm apart) 0.1 / 0.3 m before a
+wall 3 / 4 m away, two seeds each: a wide, dense face plane beside a wall.
 Each frame is detected twice: as the detector does (weaker planes that are the fringe of a
 rejected wall plane are not examined) and with that check off. The report counts the
 frames whose detections differ (bit for bit), the pallets found either way, and the fringe
@@ -42,45 +44,60 @@ def _key(res) -> list[tuple]:
     ]
 
 
-def sweep(sensor_name: str) -> dict[str, int]:
-    """Frames, pallets found with and without the fringe check, frames whose detections
-    differ, and fringe planes rejected, for one sensor."""
-    sensor = get_sensor(sensor_name)
-    noise = noise_from_name("default", sensor)
-    det = PalletDetector()
-    out = {"frames": 0, "found": 0, "found_without": 0, "differ": 0, "fringes": 0}
+def _scenes():
+    """(pallets, wall x) of every scene: single pallets, then rows."""
     for wall_x in (2.5, 3.5, 4.5):
         for gap in (0.15, 0.3, 0.8, 1.5):
             for ptype, face in _FACES:
                 body = 0.8 if (ptype, face) == ("epal", "long") else 1.2  # depth behind the face
                 for yaw in (-15.0, 0.0, 15.0):
                     pallet_x = wall_x - gap - body
-                    if pallet_x < 0.8:
-                        continue
-                    pallet = PlacedPallet.facing(ptype, face, pallet_x, 0.1, np.radians(yaw))
-                    wall = props.wall((wall_x + 0.1, -4.0), (wall_x + 0.1, 4.0), height=2.0)
-                    T = camera_pose(0.0, 0.0, 0.5, 0.0, np.radians(5.0))
-                    rng = np.random.default_rng([out["frames"], 11])
-                    sim = make_frame(Scene(pallets=[pallet], boxes=[wall]), T, sensor, noise, rng)
-                    frame = sim.to_depth_frame(mount=False)
-                    with_check = det.detect(frame)
-                    with mock.patch.object(detector_module, "_noise_fringe", lambda *a: None):
-                        without = det.detect(frame)
-                    gt = np.asarray(sim.gt[0]["face_center"])
-
-                    def found(res, gt=gt) -> bool:
-                        return any(
-                            np.linalg.norm(d.face_center - gt) < 0.15 for d in res.detections
+                    if pallet_x >= 0.8:
+                        yield (
+                            [PlacedPallet.facing(ptype, face, pallet_x, 0.1, np.radians(yaw))],
+                            wall_x,
                         )
+    for wall_x in (3.0, 4.0):
+        for gap in (0.1, 0.3):
+            for count in (2, 3, 4):
+                for _seed in range(2):
+                    x = wall_x - gap - 1.2
+                    ys = [(k - (count - 1) / 2) * 0.85 for k in range(count)]
+                    yield [PlacedPallet.facing("epal", "short", x, y, 0.0) for y in ys], wall_x
 
-                    out["frames"] += 1
-                    out["found"] += found(with_check)
-                    out["found_without"] += found(without)
-                    out["differ"] += _key(with_check) != _key(without)
-                    out["fringes"] += sum(
-                        j.reason.startswith("plane is the depth-noise fringe")
-                        for j in with_check.rejected
-                    )
+
+def sweep(sensor_name: str) -> dict[str, int]:
+    """Frames, pallets, pallets found with and without the fringe check, frames whose
+    detections differ, and fringe planes rejected, for one sensor."""
+    sensor = get_sensor(sensor_name)
+    noise = noise_from_name("default", sensor)
+    det = PalletDetector()
+    out = {"frames": 0, "pallets": 0, "found": 0, "found_without": 0, "differ": 0, "fringes": 0}
+    for pallets, wall_x in _scenes():
+        wall = props.wall((wall_x + 0.1, -4.0), (wall_x + 0.1, 4.0), height=2.0)
+        T = camera_pose(0.0, 0.0, 0.5, 0.0, np.radians(5.0))
+        rng = np.random.default_rng([out["frames"], 11])
+        sim = make_frame(Scene(pallets=pallets, boxes=[wall]), T, sensor, noise, rng)
+        frame = sim.to_depth_frame(mount=False)
+        with_check = det.detect(frame)
+        with mock.patch.object(detector_module, "_noise_fringe", lambda *a: None):
+            without = det.detect(frame)
+        out["frames"] += 1
+        out["differ"] += _key(with_check) != _key(without)
+        out["fringes"] += sum(
+            j.reason.startswith("plane is the depth-noise fringe") for j in with_check.rejected
+        )
+        for g in sim.gt:
+            if not g.get("scored", True):
+                continue
+            c = np.asarray(g["face_center"])
+            out["pallets"] += 1
+            out["found"] += any(
+                np.linalg.norm(d.face_center - c) < 0.15 for d in with_check.detections
+            )
+            out["found_without"] += any(
+                np.linalg.norm(d.face_center - c) < 0.15 for d in without.detections
+            )
     return out
 
 
@@ -88,13 +105,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sensors", default="d435,tof", help="comma list of sensor presets")
     args = ap.parse_args(argv)
-    print("| sensor | frames | found | found without the check | frames that differ | fringes |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| sensor | frames | pallets | found | found without the check | frames that differ |"
+        " fringes |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for name in args.sensors.split(","):
         r = sweep(name)
         print(
-            f"| {name} | {r['frames']} | {r['found']} | {r['found_without']} | {r['differ']} |"
-            f" {r['fringes']} |"
+            f"| {name} | {r['frames']} | {r['pallets']} | {r['found']} | {r['found_without']} |"
+            f" {r['differ']} | {r['fringes']} |"
         )
     return 0
 

@@ -785,8 +785,9 @@ def _noise_fringe(
     window (on the benchmark and range frames at least 79 % of them, 99 % at p1), or, a row of
     faces, densely. So a plane parallel to a rejected one (within 3 deg and 15 cm) counts as
     its fringe only when less than 60 % of its voxels fall in any window as wide as the widest
-    catalogue face and it has fewer than 0.6 voxels a voxel column of its span. On 186
-    simulated pallets before walls (``benchmarks/wall_fringe.py``) no detection changes.
+    catalogue face and it has fewer than 0.6 voxels a voxel column of its span. On 234
+    simulated scenes of pallets before walls, single ones and rows of 2–4
+    (``benchmarks/wall_fringe.py``), no detection changes.
     """
     if not rejected or len(cent_level) < 2:
         return None
