@@ -936,11 +936,9 @@ if HAVE_NUMBA:
         return cnt
 
     @njit
-    def refine_floor(pts, rng, thresh, n0, off0, up, final):  # pragma: no cover - compiled
-        """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
-        offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
-        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them).
-        The points' coordinates as contiguous arrays, for the loops that vectorize."""
+    def _coordinates(pts):  # pragma: no cover - compiled
+        """The x, y and z columns of an N×3 array as contiguous arrays (for loops that
+        vectorize)."""
         N = pts.shape[0]
         px = np.empty(N)
         py = np.empty(N)
@@ -949,6 +947,16 @@ if HAVE_NUMBA:
             px[i] = pts[i, 0]
             py[i] = pts[i, 1]
             pz[i] = pts[i, 2]
+        return px, py, pz
+
+    @njit
+    def refine_floor(pts, rng, thresh, n0, off0, up, final):  # pragma: no cover - compiled
+        """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
+        offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
+        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them).
+        The points' coordinates as contiguous arrays, for the loops that vectorize."""
+        N = pts.shape[0]
+        px, py, pz = _coordinates(pts)
         mask = np.empty(N, np.bool_)
         res = np.empty(N)
         w = np.ones(N)
@@ -1022,13 +1030,7 @@ if HAVE_NUMBA:
         differs from that of every seed kept before it, in tilt (cosine below ``cos_same``)
         or in the viewpoint's height above it (more than ``h_same``)."""
         N = pts.shape[0]
-        px = np.empty(N)
-        py = np.empty(N)
-        pz = np.empty(N)
-        for i in range(N):
-            px[i] = pts[i, 0]
-            py[i] = pts[i, 1]
-            pz[i] = pts[i, 2]
+        px, py, pz = _coordinates(pts)
         w = np.ones(N)
         mask = np.empty(N, np.bool_)
         S = len(seeds)
