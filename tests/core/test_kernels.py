@@ -148,9 +148,10 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
     seeds: list[float] = []  # the seeds' offsets: compiled path, then numpy's
     real_pick, real_refine = K.floor_refine_pick, F._refine_floor
 
-    def spy_pick(*a):  # the compiled path refines its seeds inside one call
-        seeds.extend(float(a[4][k]) for k in a[5])
-        return real_pick(*a)
+    def spy_pick(*a):  # the compiled path merges and refines its seeds inside one call
+        out = real_pick(*a)
+        seeds.extend(float(a[4][k]) for k in out[5])  # the seeds it kept
+        return out
 
     def spy_refine(*a, **kw):
         seeds.append(float(a[4]))
@@ -187,17 +188,17 @@ def test_floor_seeds_of_one_basin_are_refined_once(monkeypatch):
     up = np.array([0.0, 0.0, 1.0])
     n = np.ascontiguousarray(np.tile(up, (3, 1)))
     off = np.array([0.0, -0.004, -0.05])
-    got = []
-    for numba in (True, False):
-        monkeypatch.setattr(K, "HAVE_NUMBA", numba)
-        if numba:
-            seeds = K.floor_distinct_fits(
-                pts, thr, n, off, np.array([0, 1, 2]), up, vp, F._COS_SAME_FIT, F._H_SAME_FIT
-            )
-            got.append([int(k) for k in seeds])
-        else:
-            got.append(F._distinct_seeds(pts, thr, n, off, [0, 1, 2], up, vp))
-    assert got == [[0, 2], [0, 2]]
+    r = np.linalg.norm(pts - vp, axis=1)
+    normal, offset, _, _, _, kept = K.floor_refine_pick(
+        pts, r, thr, n, off, np.array([0, 1, 2]), up, vp, F._COS_2_DEG,
+        np.arange(len(pts)), F._COS_SAME_FIT, F._H_SAME_FIT,
+    )  # fmt: skip
+    monkeypatch.setattr(K, "HAVE_NUMBA", False)
+    assert (
+        [int(k) for k in kept] == F._distinct_seeds(pts, thr, n, off, [0, 1, 2], up, vp) == [0, 2]
+    )
+    # and the floor wins over the board (the score of its inliers), within its noise
+    assert normal @ up > np.cos(np.radians(0.1)) and abs(offset) < 0.001
 
 
 def test_floor_lowest_prefers_a_parallel_plane_clearly_below():

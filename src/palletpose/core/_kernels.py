@@ -950,23 +950,26 @@ if HAVE_NUMBA:
         return px, py, pz
 
     @njit
-    def refine_floor(pts, rng, thresh, n0, off0, up, final):  # pragma: no cover - compiled
-        """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
-        offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
-        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them).
-        The points' coordinates as contiguous arrays, for the loops that vectorize."""
-        N = pts.shape[0]
-        px, py, pz = _coordinates(pts)
-        mask = np.empty(N, np.bool_)
-        res = np.empty(N)
-        w = np.ones(N)
+    def _floor_first_fit(px, py, pz, thresh, n0, off0, up, mask, w):  # pragma: no cover
+        """``refine_floor``'s start: ``mask`` the hypothesis (n0, off0)'s inliers within
+        ``thresh``, and their least-squares plane under the weights ``w`` (ones)."""
         a0, a1, a2 = n0[0], n0[1], n0[2]
-        for i in range(N):
+        for i in range(len(px)):
             mask[i] = abs(px[i] * a0 + py[i] * a1 + pz[i] * a2 + off0) <= thresh[i]
+        return _floor_lsq_soa(px, py, pz, mask, w, up)
+
+    @njit
+    def _floor_refine_from(px, py, pz, rng, thresh, mask, w, n, off, up):  # pragma: no cover
+        """``refine_floor`` after its first fit (n, off) on ``mask``: three rounds of
+        tightening to the measured noise and reweighting (``mask`` and ``w`` updated), then
+        the final plane; (normal, offset, c0, c2) with the noise that set the last mask."""
+        N = len(px)
+        res = np.empty(N)
         c0 = 0.0
         c2 = 0.0
-        for _ in range(3):
-            n, off = _floor_lsq_soa(px, py, pz, mask, w, up)
+        for it in range(3):
+            if it > 0:
+                n, off = _floor_lsq_soa(px, py, pz, mask, w, up)
             for i in range(N):
                 res[i] = px[i] * n[0] + py[i] * n[1] + pz[i] * n[2] + off
             c0, c2 = _floor_noise(res, rng, mask)
@@ -975,6 +978,20 @@ if HAVE_NUMBA:
                 for i in range(N):
                     mask[i] = abs(res[i]) <= thresh[i]
         n, off = _floor_lsq_soa(px, py, pz, mask, w, up)
+        return n, off, c0, c2
+
+    @njit
+    def refine_floor(pts, rng, thresh, n0, off0, up, final):  # pragma: no cover - compiled
+        """Floor refinement of ``floor._refine_floor`` (points sorted by range): normal,
+        offset, inlier mask, noise coefficients (c0, c2) that set the last mask, and those
+        of the final plane on it (NaN unless ``final``: ``floor_final_noise`` gives them).
+        The points' coordinates as contiguous arrays, for the loops that vectorize."""
+        N = pts.shape[0]
+        px, py, pz = _coordinates(pts)
+        mask = np.empty(N, np.bool_)
+        w = np.ones(N)
+        n, off = _floor_first_fit(px, py, pz, thresh, n0, off0, up, mask, w)
+        n, off, c0, c2 = _floor_refine_from(px, py, pz, rng, thresh, mask, w, n, off, up)
         f0 = f2 = np.nan
         if final:
             f0, f2 = floor_final_noise(pts, rng, mask, n, off)
@@ -1020,43 +1037,6 @@ if HAVE_NUMBA:
                 cnt += 1
                 ss += res[i] * res[i]
         return c0, c2, cnt, np.sqrt(ss / cnt) if cnt else 0.0
-
-    @njit
-    def floor_distinct_fits(
-        pts, thresh, n, off, seeds, up, vp, cos_same, h_same
-    ):  # pragma: no cover
-        """``floor._distinct_seeds``: the ``seeds`` whose first refit (the unweighted least
-        squares on the hypothesis' inliers within ``thresh``, as ``refine_floor`` starts)
-        differs from that of every seed kept before it, in tilt (cosine below ``cos_same``)
-        or in the viewpoint's height above it (more than ``h_same``)."""
-        N = pts.shape[0]
-        px, py, pz = _coordinates(pts)
-        w = np.ones(N)
-        mask = np.empty(N, np.bool_)
-        S = len(seeds)
-        keep = np.empty(S, np.int64)
-        fits = np.empty((S, 3))
-        heights = np.empty(S)
-        m = 0
-        for t in range(S):
-            k = seeds[t]
-            a0, a1, a2, o = n[k, 0], n[k, 1], n[k, 2], off[k]
-            for i in range(N):
-                mask[i] = abs(px[i] * a0 + py[i] * a1 + pz[i] * a2 + o) <= thresh[i]
-            nn, oo = _floor_lsq_soa(px, py, pz, mask, w, up)
-            h = oo + (nn[0] * vp[0] + nn[1] * vp[1] + nn[2] * vp[2])
-            same = False
-            for j in range(m):
-                dot = nn[0] * fits[j, 0] + nn[1] * fits[j, 1] + nn[2] * fits[j, 2]
-                if dot >= cos_same and abs(h - heights[j]) <= h_same:
-                    same = True
-                    break
-            if not same:
-                keep[m] = k
-                fits[m] = nn
-                heights[m] = h
-                m += 1
-        return keep[:m]
 
     @njit
     def floor_seeds(n, off, order, best, count, cos_max, off_tol):  # pragma: no cover
@@ -1138,30 +1118,54 @@ if HAVE_NUMBA:
 
     @njit
     def floor_refine_pick(
-        pts, rng, thresh, n, off, seeds, up, vp, cos_par, order
+        pts, rng, thresh, n, off, seeds, up, vp, cos_par, order, cos_same, h_same
     ):  # pragma: no cover - compiled
-        """``floor._fit_floor`` from its seeds on: each seed refined (``refine_floor``), the
-        refined planes scored by the first one's noise model (``floor_scores``), the best
-        taken unless a parallel, well-supported plane lies more than 5 cm below it, and the
-        noise about the winner; its inlier mask back in the points' own ``order``."""
-        S = len(seeds)
+        """``floor._fit_floor`` from its seeds on: each seed refined (``refine_floor``)
+        unless its first fit agrees with a kept seed's (``floor._distinct_seeds``: tilt
+        cosine ``cos_same`` or more and viewpoint heights within ``h_same``), the refined
+        planes scored by the first one's noise model (``floor_scores``), the best taken
+        unless a parallel, well-supported plane lies more than 5 cm below it, and the noise
+        about the winner; its inlier mask back in the points' own ``order``, and the seeds
+        kept."""
+        S0 = len(seeds)
         N = pts.shape[0]
-        normals = np.empty((S, 3))
-        offsets = np.empty(S)
-        masks = np.empty((S, N), np.bool_)
+        px, py, pz = _coordinates(pts)
+        normals = np.empty((S0, 3))
+        offsets = np.empty(S0)
+        masks = np.empty((S0, N), np.bool_)
+        fits = np.empty((S0, 3))
+        heights = np.empty(S0)
+        kept = np.empty(S0, np.int64)
         c0 = 0.0
         c2 = 0.0
-        for t in range(S):
+        S = 0
+        for t in range(S0):
             k = seeds[t]
-            nn, oo, mask, a0, a2, _, _ = refine_floor(
-                pts, rng, thresh, n[k].copy(), off[k], up, False
-            )
-            normals[t] = nn
-            offsets[t] = oo
-            masks[t] = mask
-            if t == 0:
+            mask = np.empty(N, np.bool_)
+            w = np.ones(N)
+            nn, oo = _floor_first_fit(px, py, pz, thresh, n[k].copy(), off[k], up, mask, w)
+            h = oo + (nn[0] * vp[0] + nn[1] * vp[1] + nn[2] * vp[2])
+            same = False
+            for j in range(S):
+                dot = nn[0] * fits[j, 0] + nn[1] * fits[j, 1] + nn[2] * fits[j, 2]
+                if dot >= cos_same and abs(h - heights[j]) <= h_same:
+                    same = True
+                    break
+            if same:
+                continue
+            fits[S] = nn
+            heights[S] = h
+            nn, oo, a0, a2 = _floor_refine_from(px, py, pz, rng, thresh, mask, w, nn, oo, up)
+            normals[S] = nn
+            offsets[S] = oo
+            masks[S] = mask
+            kept[S] = k
+            if S == 0:
                 c0 = a0
                 c2 = a2
+            S += 1
+        normals = normals[:S]
+        offsets = offsets[:S]
         scores = floor_scores(pts, rng, c0, c2, normals, offsets)
         pick = np.argmax(scores)
         for k in range(S):
@@ -1182,7 +1186,7 @@ if HAVE_NUMBA:
         out = np.zeros(N, np.bool_)
         for i in range(N):
             out[order[i]] = masks[pick, i]
-        return normals[pick].copy(), offsets[pick], out, f0, f2
+        return normals[pick].copy(), offsets[pick], out, f0, f2, kept[:S]
 
     @njit
     def floor_scores(pts, rng, c0, c2, normals, offsets):  # pragma: no cover - compiled

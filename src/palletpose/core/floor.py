@@ -301,9 +301,9 @@ def _fit_floor_compiled(
     best = _k.floor_lowest(n, off, counts, best, vp, _COS_2_DEG)
     seeds = _k.floor_seeds(n, off, np.argsort(cost), best, 3, _COS_HALF_DEG, 0.01)
     order_r, pts_r, rng_r, thr_r = by_range
-    seeds = _k.floor_distinct_fits(pts_r, thr_r, n, off, seeds, up, vp, _COS_SAME_FIT, _H_SAME_FIT)
-    normal, offset, mask, c0, c2 = _k.floor_refine_pick(
-        pts_r, rng_r, thr_r, n, off, seeds, up, vp, _COS_2_DEG, order_r
+    # Seeds whose first fits agree are merged inside (``_distinct_seeds``' rule).
+    normal, offset, mask, c0, c2, _ = _k.floor_refine_pick(
+        pts_r, rng_r, thr_r, n, off, seeds, up, vp, _COS_2_DEG, order_r, _COS_SAME_FIT, _H_SAME_FIT
     )
     return normal, float(offset), mask, FloorNoise(float(c0), float(c2))
 
@@ -326,7 +326,7 @@ def _distinct_seeds(
     fits: list[tuple[F64, float]] = []
     for k in seeds:
         mask = np.abs(pts @ n[k] + off[k]) <= thresh
-        nn, oo = _lsq_plane(pts[mask], up_prior, np.ones(int(mask.sum())))
+        nn, oo = _lsq_plane(pts[mask], up_prior)
         h = oo + float(nn @ viewpoint)
         if any(nn @ f >= _COS_SAME_FIT and abs(h - fh) <= _H_SAME_FIT for f, fh in fits):
             continue
