@@ -9,8 +9,8 @@ rows of 2–4 EPALs side by side (short faces in one plane, 5 cm apart) 0.1 / 0.
 wall 3 / 4 m away, two seeds each: a wide, dense face plane beside a wall.
 Each frame is detected twice: as the detector does (weaker planes that are the fringe of a
 rejected wall plane are not examined) and with that check off. The report counts the
-frames whose detections differ (bit for bit), the pallets found either way, and the fringe
-planes rejected. The figures behind ``core.detector._noise_fringe``'s thresholds.
+frames whose detections differ (bit for bit), the pallets found either way (the benchmark's
+one-to-one matching: centre within 0.15 m, normal within 15°) and the fringe planes rejected. The figures behind ``core.detector._noise_fringe``'s thresholds.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import numpy as np
 
 import palletpose.core.detector as detector_module
 from palletpose import PalletDetector
+from palletpose.bench import BenchFrame, score_detections
 from palletpose.sim import (
     PlacedPallet,
     Scene,
@@ -32,6 +33,7 @@ from palletpose.sim import (
     noise_from_name,
     props,
 )
+from palletpose.types import DetectionResult
 
 __all__ = ["main", "sweep"]
 
@@ -67,38 +69,40 @@ def _scenes():
 
 
 def sweep(sensor_name: str) -> dict[str, int]:
-    """Frames, pallets, pallets found with and without the fringe check, frames whose
-    detections differ, and fringe planes rejected, for one sensor."""
+    """Frames, pallets, pallets found with and without the fringe check (the benchmark's
+    one-to-one matching), frames whose detections differ, and fringe planes rejected, for
+    one sensor."""
     sensor = get_sensor(sensor_name)
     noise = noise_from_name("default", sensor)
     det = PalletDetector()
-    out = {"frames": 0, "pallets": 0, "found": 0, "found_without": 0, "differ": 0, "fringes": 0}
+    frames: list[BenchFrame] = []
+    with_check: list[DetectionResult] = []
+    without: list[DetectionResult] = []
     for pallets, wall_x in _scenes():
         wall = props.wall((wall_x + 0.1, -4.0), (wall_x + 0.1, 4.0), height=2.0)
         T = camera_pose(0.0, 0.0, 0.5, 0.0, np.radians(5.0))
-        rng = np.random.default_rng([out["frames"], 11])
+        rng = np.random.default_rng([len(frames), 11])
         sim = make_frame(Scene(pallets=pallets, boxes=[wall]), T, sensor, noise, rng)
-        frame = sim.to_depth_frame(mount=False)
-        with_check = det.detect(frame)
+        frames.append(BenchFrame(sim.to_depth_frame(mount=False), sim.gt, {}))
+        with_check.append(det.detect(frames[-1].depth))
         with mock.patch.object(detector_module, "_noise_fringe", lambda *a: None):
-            without = det.detect(frame)
-        out["frames"] += 1
-        out["differ"] += _key(with_check) != _key(without)
-        out["fringes"] += sum(
-            j.reason.startswith("plane is the depth-noise fringe") for j in with_check.rejected
-        )
-        for g in sim.gt:
-            if not g.get("scored", True):
-                continue
-            c = np.asarray(g["face_center"])
-            out["pallets"] += 1
-            out["found"] += any(
-                np.linalg.norm(d.face_center - c) < 0.15 for d in with_check.detections
-            )
-            out["found_without"] += any(
-                np.linalg.norm(d.face_center - c) < 0.15 for d in without.detections
-            )
-    return out
+            without.append(det.detect(frames[-1].depth))
+    a = score_detections(frames, with_check)
+    b = score_detections(frames, without)
+    return {
+        "frames": len(frames),
+        "pallets": a["gt_scored"],
+        "found": a["true_positives"],
+        "found_without": b["true_positives"],
+        "false_positives": a["false_positives"],
+        "false_positives_without": b["false_positives"],
+        "differ": sum(_key(x) != _key(y) for x, y in zip(with_check, without, strict=True)),
+        "fringes": sum(
+            j.reason.startswith("plane is the depth-noise fringe")
+            for r in with_check
+            for j in r.rejected
+        ),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,15 +110,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensors", default="d435,tof", help="comma list of sensor presets")
     args = ap.parse_args(argv)
     print(
-        "| sensor | frames | pallets | found | found without the check | frames that differ |"
-        " fringes |"
+        "| sensor | frames | pallets | found (false positives) | without the check |"
+        " frames that differ | fringes |"
     )
     print("|---|---|---|---|---|---|---|")
     for name in args.sensors.split(","):
         r = sweep(name)
         print(
-            f"| {name} | {r['frames']} | {r['pallets']} | {r['found']} | {r['found_without']} |"
-            f" {r['differ']} | {r['fringes']} |"
+            f"| {name} | {r['frames']} | {r['pallets']} | {r['found']} ({r['false_positives']})"
+            f" | {r['found_without']} ({r['false_positives_without']}) | {r['differ']} |"
+            f" {r['fringes']} |"
         )
     return 0
 
