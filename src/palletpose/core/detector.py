@@ -81,6 +81,10 @@ _FACE_POLISH_MAX_H = 0.12  # crossings below the top of the lowest catalogue fac
 _COS_10_DEG = float(np.cos(np.radians(10.0)))
 _CATALOGUE_WIDTH_FIT_M = 0.06  # measured width off the type's by more: try the generic reading
 _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that pallet
+# The body counted for that starts this far in front of the face: a ToF or stereo face shows
+# a parallel layer of voxels 4-10 cm in front of it (flying pixels, noise), which the face
+# RANSAC leaves as a plane of its own; examined, it only finds the same face again.
+_ON_DETECTED_FRONT_M = 0.12
 _SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
 _OVERLAP_SHARE = 0.2  # coplanar faces overlapping sideways by more of the narrower: one face
 _RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended there
@@ -363,8 +367,8 @@ class PalletDetector:
         pts = lf.from_level(cent_level.astype(np.float64))
         on = np.zeros(len(pts), dtype=bool)
         for d in dets:
-            # From 5 cm in front of the face: the face's own voxels belong to it too.
-            on |= _in_body(pts, d, self._depth_of(d), front=-0.05)
+            # From in front of the face: the face's own voxels belong to it too.
+            on |= _in_body(pts, d, self._depth_of(d), front=-_ON_DETECTED_FRONT_M)
         return float(on.mean()) if len(on) else 0.0
 
     # ------------------------------------------------------------------ stages per face
