@@ -48,6 +48,7 @@ from palletpose.core.pose import (
 from palletpose.core.roi import FrameCache, gather_evidence
 from palletpose.core.seeding import fresh_generator
 from palletpose.core.template import (
+    GENERIC_WIDTH_M,
     FaceFrame,
     RailGap,
     TemplateMatch,
@@ -550,7 +551,7 @@ class PalletDetector:
 
         for m in accepted:
             try_pose(m)
-        if tc.generic:
+        if tc.generic and not _generic_discarded(detections, face, lf, grid):
             # Size-agnostic faces where no catalogue type survived every gate.
             with timer.stage("template"):
                 generic = generic_template(grid, tc)
@@ -1189,6 +1190,33 @@ def view_smear(
     r_s = n1 * r0 - n0 * r1  # along the face's lateral axis (n1, -n0)
     tan_side = abs(r_s) / r_in
     return ViewSmear(dh=k * sigma * tan_down, ds=k * sigma * tan_side, side=1 if r_s < 0 else -1)
+
+
+def _generic_discarded(dets: list[Detection], face: FaceFrame, lf: LevelFrame, grid) -> bool:
+    """Whether every size-agnostic reading the evidence ``grid`` can hold would be dropped as
+    overlapping a catalogue detection of its face (``_examine_plane``'s rule), so that the
+    generic pass can be skipped with no change to its outcome.
+
+    A reading lies inside the grid and is at least ``GENERIC_WIDTH_M[0]`` wide; it is
+    dropped when it overlaps, by more than ``_OVERLAP_SHARE`` of the narrower, a detection
+    whose width fits its type (no generic reading can replace that one). The overlap is
+    smallest for the narrowest reading pushed to the grid's far end from the detection.
+    """
+    g0 = grid.s0
+    g1 = grid.s0 + grid.solid.shape[1] * grid.cell
+    gw = GENERIC_WIDTH_M[0] - 1e-3  # the template's width is rounded to 0.1 mm
+    for d in dets:
+        nominal = d.diagnostics.get("nominal_width_m", d.face_width_m)
+        if d.diagnostics.get("width_measured") and (
+            abs(d.face_width_m - nominal) > _CATALOGUE_WIDTH_FIT_M
+        ):
+            continue  # a misfit: a generic reading may replace it
+        ds = lf_s(d, face, lf)
+        reach = max(ds - g0, g1 - ds)  # from the detection's centre to the far grid end
+        worst = d.face_width_m / 2 + gw - reach
+        if worst > _OVERLAP_SHARE * min(d.face_width_m, gw) + 1e-3:
+            return True
+    return False
 
 
 def _suppress_duplicates(dets: list[Detection], radius: float = 0.3) -> list[Detection]:

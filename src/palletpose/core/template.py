@@ -25,6 +25,7 @@ from palletpose.config import TemplateConfig
 from palletpose.core import _kernels as _k
 
 __all__ = [
+    "GENERIC_WIDTH_M",
     "Evidence",
     "EvidenceGrid",
     "FaceFrame",
@@ -1206,6 +1207,7 @@ def generic_template(
 
 
 _MAX_RECESS_M = 0.25  # deepest set-back of a middle support seen between two blocks
+GENERIC_WIDTH_M = (0.45, 1.7)  # outer width of a size-agnostic face read off the evidence
 
 
 def _template_from_runs(
@@ -1216,7 +1218,7 @@ def _template_from_runs(
     left = grid.s0 + seq[0][1] * c
     right = grid.s0 + seq[-1][2] * c
     width = right - left
-    if not 0.45 <= width <= 1.7:
+    if not GENERIC_WIDTH_M[0] <= width <= GENERIC_WIDTH_M[1]:
         return None
     mid = 0.5 * (left + right)
     pockets_s = [(grid.s0 + r[1] * c - mid, grid.s0 + r[2] * c - mid) for r in seq[1::2]]
