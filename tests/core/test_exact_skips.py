@@ -1,4 +1,4 @@
-"""Work the detector skips because its outcome is known: the skips change no detection."""
+"""Shortcuts whose outcome is known (work skipped, a loop compiled): they change no detection."""
 
 from __future__ import annotations
 
@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 import palletpose.core.detector as det_mod
+import palletpose.core.template as template_mod
 from palletpose import PalletDetector
 from palletpose.bench import prepare_frames
+from palletpose.core import _kernels as _k
 from palletpose.core.detector import _OVERLAP_SHARE, lf_s
 from palletpose.core.template import GENERIC_WIDTH_M
 
@@ -79,3 +81,55 @@ def test_parallel_noise_layer_in_front_of_a_detected_face_is_not_examined(tof_fr
     on_shallow = sum(j.reason.startswith(ON_DETECTED) for r in shallow for j in r.rejected)
     assert on > on_shallow
     assert sum(len(r.detections) for r in layered) >= 12
+
+
+def _match_record(m) -> tuple:
+    return (
+        m.template.pallet_type,
+        m.template.face,
+        m.s_center,
+        m.agreement,
+        m.coverage,
+        m.pockets_open,
+        m.columns_solid,
+        m.passed,
+        m.reason,
+        m.value,
+        m.threshold,
+        [_match_record(a) for a in m.alternatives],
+    )
+
+
+@pytest.mark.skipif(not _k.HAVE_NUMBA, reason="the compiled candidate pass needs numba")
+def test_compiled_candidate_pass_judges_as_the_python_loop(monkeypatch):
+    # Every template match of a few benchmark frames, judged by both passes on the same
+    # compiled scores: the same matches, alternatives and rejected ones, value for value.
+    real = template_mod._judge_candidates
+    calls = {"n": 0, "accepted": 0, "alternatives": 0, "rejected": 0}
+
+    def both(grid, templates, config, max_matches, view, pad, U, peaks, PV, found):
+        got = real(grid, templates, config, max_matches, view, pad, U, peaks, PV, found)
+        cands = [
+            (float(PV[u, j, 0]), ti, int(peaks[ti, j]), float(PV[u, j, 1]), float(PV[u, j, 2]))
+            for ti, u in enumerate(U.tolist())
+            for j in range(peaks.shape[1])
+            if peaks[ti, j] >= 0
+        ]
+        want = template_mod._judge_candidates_py(
+            grid, templates, config, max_matches, view, pad, cands
+        )
+        assert [[_match_record(m) for m in ms] for ms in got] == [
+            [_match_record(m) for m in ms] for ms in want
+        ]
+        calls["n"] += 1
+        calls["accepted"] += len(got[0])
+        calls["alternatives"] += sum(len(m.alternatives) for m in got[0])
+        calls["rejected"] += len(got[1])
+        return got
+
+    monkeypatch.setattr(template_mod, "_judge_candidates", both)
+    detector = PalletDetector()
+    for f in prepare_frames("d435", 12, seed=5).frames:
+        detector.detect(f.depth)
+    assert calls["n"] >= 12 and calls["accepted"] >= 8
+    assert calls["alternatives"] > 0 and calls["rejected"] > 0

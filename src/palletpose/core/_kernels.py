@@ -1492,6 +1492,149 @@ if HAVE_NUMBA:
         return pv, cv, kind, idx, value
 
     @njit
+    def examine_candidates(
+        rank,
+        tidx,
+        offs,
+        ags,
+        S,
+        B,
+        K,
+        g_s0,
+        cell,
+        pad,
+        widths,
+        pockets,
+        p_start,
+        columns,
+        c_start,
+        bands,
+        view,
+        h_lo,
+        min_open,
+        min_solid,
+        min_score,
+        max_matches,
+        max_alternatives,
+    ):  # pragma: no cover - compiled
+        """``template.match_templates``' pass over its candidates (template ``tidx``, offset
+        ``offs``, agreement ``ags``), best ``rank`` first (a stable order, as Python's sort):
+        each either taken as a match, as an alternative of an earlier match whose span it
+        overlaps, as a rejected one (its agreement too low, or a part check failed), or
+        passed over. Returns, for the candidates kept, in the order they were judged: their
+        index, role (1 match, 2 alternative, 3 agreement too low, 4 parts failed), the match
+        an alternative belongs to (its rank among the matches), and the part checks'
+        (pocket shares, column shares, failure kind, index, value; ``check_parts``)."""
+        M = rank.shape[0]
+        order = np.argsort(-rank, kind="mergesort")
+        PM = 1
+        CM = 1
+        for t in range(widths.shape[0]):
+            PM = max(PM, p_start[t + 1] - p_start[t])
+            CM = max(CM, c_start[t + 1] - c_start[t])
+        kept = np.empty(M, np.int64)
+        role = np.empty(M, np.int64)
+        owner_of = np.full(M, -1, np.int64)
+        pv_out = np.full((M, PM), np.nan)
+        cv_out = np.full((M, CM), np.nan)
+        kinds = np.zeros(M, np.int64)
+        fail_i = np.full(M, -1, np.int64)
+        values = np.full(M, np.nan)
+        t0s = np.empty(max_matches)
+        t1s = np.empty(max_matches)
+        n_alt = np.zeros(max_matches, np.int64)
+        rej_s = np.empty(M)
+        n_acc = 0
+        n_rej = 0
+        n_kept = 0
+        examined = 0
+        for q in range(M):
+            c = order[q]
+            t = tidx[c]
+            w = widths[t]
+            half = w / 2
+            s_center = g_s0 + (offs[c] - pad) * cell + half
+            lo = s_center - half
+            hi = s_center + half
+            owner = -1
+            for a in range(n_acc):
+                if min(hi, t1s[a]) - max(lo, t0s[a]) > 0.25 * min(w, t1s[a] - t0s[a]):
+                    owner = a
+                    break
+            ag = ags[c]
+            if owner >= 0 and (ag < min_score or n_alt[owner] >= max_alternatives):
+                continue
+            examined += 1
+            if examined > 4 * max_matches + 8:
+                break
+            near_rejected = False
+            for r in range(n_rej):
+                if abs(rej_s[r] - s_center) < 0.3:
+                    near_rejected = True
+                    break
+            if ag < min_score:
+                if owner < 0 and not near_rejected:
+                    rej_s[n_rej] = s_center
+                    n_rej += 1
+                    kept[n_kept] = c
+                    role[n_kept] = 3
+                    n_kept += 1
+                continue
+            P0 = p_start[t]
+            C0 = c_start[t]
+            pv, cv, kind, i, value = check_parts(
+                S,
+                B,
+                K,
+                g_s0,
+                cell,
+                pockets[P0 : p_start[t + 1]],
+                columns[C0 : c_start[t + 1]],
+                bands[t, 0],
+                bands[t, 1],
+                view,
+                s_center,
+                h_lo,
+                min_open,
+                min_solid,
+            )
+            if kind == 0 and owner >= 0:
+                n_alt[owner] += 1
+                owner_of[n_kept] = owner
+                role[n_kept] = 2
+            elif kind == 0:
+                if n_acc >= max_matches:
+                    continue
+                t0s[n_acc] = lo
+                t1s[n_acc] = hi
+                n_acc += 1
+                role[n_kept] = 1
+            elif owner < 0 and not near_rejected:
+                rej_s[n_rej] = s_center
+                n_rej += 1
+                role[n_kept] = 4
+            else:
+                continue
+            kept[n_kept] = c
+            pv_out[n_kept, : len(pv)] = pv
+            cv_out[n_kept, : len(cv)] = cv
+            kinds[n_kept] = kind
+            fail_i[n_kept] = i
+            values[n_kept] = value
+            n_kept += 1
+        k = n_kept
+        return (
+            kept[:k],
+            role[:k],
+            owner_of[:k],
+            pv_out[:k],
+            cv_out[:k],
+            kinds[:k],
+            fail_i[:k],
+            values[:k],
+        )
+
+    @njit
     def clean_states(state, max_gap, max_rib, max_crack):  # pragma: no cover - compiled
         """``template._clean_states``: four passes (gap, rib, crack, gap), each judging the
         runs as they stood before it."""

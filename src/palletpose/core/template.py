@@ -482,6 +482,7 @@ def _clear_template_caches() -> None:
     _BASE_MAPS.clear()
     _KERNELS.clear()
     _LIST_KERNELS.clear()
+    _PARTS_TABLES.clear()
 
 
 def view_levels() -> list[tuple[int, int, int]]:
@@ -1012,16 +1013,19 @@ def match_templates(
             radius,
             6,
         )
-        # The peaks (-1: none) and their (rank, agreement, coverage) as Python values.
-        peaks_l = PEAKS.tolist()
-        values_l = PV.tolist()
         nks_l = nks.tolist()
-        for ti, u in enumerate(packed.unique_of):
+        for u in packed.unique_of:
             nk = max(nks_l[u], 0)
             per_t.append((AG[u, :nk], COV[u, :nk]))
-            for k, (r, a, cv) in zip(peaks_l[u], values_l[u], strict=True):
-                if k >= 0:
-                    cands.append((r, ti, k, a, cv))
+        # The candidates in the order the loop below would list them: template by template,
+        # each one's peaks (-1: none) in rank order; then judged in one compiled pass.
+        U = np.asarray(packed.unique_of, dtype=np.int64)
+        peaks = PEAKS[U]
+        found = peaks >= 0
+        if found.any():
+            return _judge_candidates(
+                grid, templates, config, max_matches, view, pad, U, peaks, PV, found
+            )
     else:
         seen: dict[int, tuple[F64, F64]] = {}
         for ti, kern in enumerate(kernels):
@@ -1034,7 +1038,42 @@ def match_templates(
             rank = np.where(cov >= config.min_coverage, ag * cov + 0.5 * (1.0 - cov), -np.inf)
             for k in _peaks(rank, radius=radius, count=6):
                 cands.append((float(rank[k]), ti, k, float(ag[k]), float(cov[k])))
-    cands.sort(key=lambda x: -x[0])
+    accepted, rejected = _judge_candidates_py(
+        grid, templates, config, max_matches, view, pad, cands
+    )
+    if not cands:
+        best_cov = max((float(c.max()) for _, c in per_t if len(c)), default=0.0)
+        rejected.append(
+            TemplateMatch(
+                templates[0] if templates else FaceTemplate("none", "short", 0, 0, (), (), ()),
+                grid.s0,
+                0.0,
+                best_cov,
+                [],
+                [],
+                False,
+                "face too little observed for any template (coverage)",
+                best_cov,
+                config.min_coverage,
+            )
+        )
+    return accepted, rejected
+
+
+def _judge_candidates_py(
+    grid: EvidenceGrid,
+    templates: list[FaceTemplate],
+    config: TemplateConfig,
+    max_matches: int,
+    view: ViewSmear | None,
+    pad: int,
+    cands: list[tuple[float, int, int, float, float]],
+) -> tuple[list[TemplateMatch], list[TemplateMatch]]:
+    """``match_templates``' pass over its candidates (rank, template, offset, agreement,
+    coverage), best rank first: each either taken as a match, as an alternative of an earlier
+    match whose span it overlaps, as the rejected one of its region, or passed over.
+    ``_judge_candidates`` is the same pass compiled."""
+    cands = sorted(cands, key=lambda x: -x[0])
     accepted: list[TemplateMatch] = []
     rejected: list[TemplateMatch] = []
     taken: list[tuple[float, float]] = []
@@ -1049,7 +1088,9 @@ def match_templates(
             if min(span[1], t1) - max(span[0], t0) > 0.25 * min(tmpl.width, t1 - t0):
                 owner = a
                 break
-        if owner is not None and (ag < config.min_score or len(owner.alternatives) >= 3):
+        if owner is not None and (
+            ag < config.min_score or len(owner.alternatives) >= _MAX_ALTERNATIVES
+        ):
             continue
         examined += 1
         if examined > 4 * max_matches + 8:
@@ -1074,23 +1115,112 @@ def match_templates(
                 taken.append(span)
         elif owner is None and not any(abs(r.s_center - m.s_center) < 0.3 for r in rejected):
             rejected.append(m)
-    if not cands:
-        best_cov = max((float(c.max()) for _, c in per_t if len(c)), default=0.0)
-        rejected.append(
-            TemplateMatch(
-                templates[0] if templates else FaceTemplate("none", "short", 0, 0, (), (), ()),
-                grid.s0,
-                0.0,
-                best_cov,
-                [],
-                [],
-                False,
-                "face too little observed for any template (coverage)",
-                best_cov,
-                config.min_coverage,
-            )
-        )
     return accepted, rejected
+
+
+def _judge_candidates(
+    grid: EvidenceGrid,
+    templates: list[FaceTemplate],
+    config: TemplateConfig,
+    max_matches: int,
+    view: ViewSmear | None,
+    pad: int,
+    U: NDArray[np.int64],
+    peaks: NDArray[np.int64],
+    PV: F64,
+    found: NDArray[np.bool_],
+) -> tuple[list[TemplateMatch], list[TemplateMatch]]:
+    """``match_templates``' pass over its candidates in one compiled call
+    (``_kernels.examine_candidates``); only the candidates it keeps become matches."""
+    tix = np.nonzero(found)[0]  # each candidate's template (row-major: the loop's order)
+    offs = peaks[found]
+    vals = PV[U][found]  # (rank, agreement, coverage)
+    widths, pockets, p_start, columns, c_start, bands = _parts_table(templates)
+    S, B, K = grid.integrals
+    v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
+    kept, role, owner, pv, cv, kinds, fail_i, fail_v = _k.examine_candidates(
+        np.ascontiguousarray(vals[:, 0]),
+        tix,
+        offs,
+        np.ascontiguousarray(vals[:, 1]),
+        S,
+        B,
+        K,
+        float(grid.s0),
+        float(grid.cell),
+        pad,
+        widths,
+        pockets,
+        p_start,
+        columns,
+        c_start,
+        bands,
+        np.array(v, np.float64),
+        float(config.ignore_below_m),
+        float(config.min_pocket_open),
+        float(config.min_column_solid),
+        float(config.min_score),
+        max_matches,
+        _MAX_ALTERNATIVES,
+    )
+    accepted: list[TemplateMatch] = []
+    rejected: list[TemplateMatch] = []
+    offs_l, tix_l, vals_l = offs.tolist(), tix.tolist(), vals.tolist()
+    for j, (c, r) in enumerate(zip(kept.tolist(), role.tolist(), strict=True)):
+        tmpl = templates[tix_l[c]]
+        s_center = grid.s0 + (offs_l[c] - pad) * grid.cell + tmpl.width / 2
+        _rank, ag, cov = vals_l[c]
+        if r == 3:
+            m = TemplateMatch(tmpl, s_center, ag, cov, [], [], False)
+            m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
+            rejected.append(m)
+            continue
+        # NaN (not observed) is None; x != x tells NaN on the list's Python floats.
+        pockets_open = [None if x != x else x for x in pv[j, : len(tmpl.pockets)].tolist()]
+        cols_solid = [None if x != x else x for x in cv[j, : len(tmpl.columns)].tolist()]
+        reason, value, thr = _part_failure(int(kinds[j]), int(fail_i[j]), float(fail_v[j]), config)
+        m = TemplateMatch(tmpl, s_center, ag, cov, pockets_open, cols_solid, False)
+        if reason:
+            m.reason, m.value, m.threshold = reason, value, thr
+        else:
+            m.passed = True
+        if r == 1:
+            accepted.append(m)
+        elif r == 2:
+            accepted[int(owner[j])].alternatives.append(m)
+        else:
+            rejected.append(m)
+    return accepted, rejected
+
+
+def _parts_table(
+    templates: list[FaceTemplate],
+) -> tuple[F64, F64, NDArray[np.int64], F64, NDArray[np.int64], F64]:
+    """The templates' widths, pockets and columns packed for ``examine_candidates``: pocket
+    rows (s0, s1, h0, h1) and column rows (s0, s1) with each template's start, and pocket
+    bands; one cache entry per template list (which it keeps alive)."""
+    key = tuple(id(t) for t in templates)
+    hit = _PARTS_TABLES.get(key)
+    if hit is None:
+        parts = [_part_arrays(t) for t in templates]
+        p_start = np.cumsum([0] + [len(p) for p, _ in parts]).astype(np.int64)
+        c_start = np.cumsum([0] + [len(c) for _, c in parts]).astype(np.int64)
+        table = (
+            np.array([t.width for t in templates], np.float64),
+            np.ascontiguousarray(np.concatenate([p for p, _ in parts]).reshape(-1, 4)),
+            p_start,
+            np.ascontiguousarray(np.concatenate([c for _, c in parts]).reshape(-1, 2)),
+            c_start,
+            np.array([t.pocket_band for t in templates], np.float64).reshape(-1, 2),
+        )
+        if len(_PARTS_TABLES) > 64:
+            _PARTS_TABLES.clear()
+        hit = _PARTS_TABLES[key] = (tuple(templates), table)
+    return hit[1]
+
+
+_PARTS_TABLES: dict[tuple[int, ...], tuple[tuple[FaceTemplate, ...], tuple]] = {}
+_MAX_ALTERNATIVES = 3  # other passing templates kept per match
 
 
 def run_arrays(state: NDArray) -> tuple[NDArray, NDArray, NDArray]:
