@@ -276,8 +276,9 @@ class PalletDetector:
             rejected_planes: list[FacePlane] = []  # examined here and not detected
             for plane in planes:
                 members = idx_keep[plane.inliers]
+                plane_cent = cent[members]
                 fringe = _noise_fringe(
-                    plane, cent[members], rejected_planes, self._fringe_window, cfg.cluster.voxel_m
+                    plane, plane_cent, rejected_planes, self._fringe_window, cfg.cluster.voxel_m
                 )
                 if fringe is not None:
                     rejected.append(
@@ -298,7 +299,7 @@ class PalletDetector:
                     # sides and inner rows; examining them again costs a full face. Only a
                     # confident reading settles them: a doubtful one (a catalogue type whose
                     # width misfits, a low score) leaves room for a better one on them.
-                    share = self._share_on_detected(lf, cent[members], settled)
+                    share = self._share_on_detected(lf, plane_cent, settled)
                     if share >= _ON_DETECTED_SHARE:
                         rejected.append(
                             Rejection(
@@ -313,7 +314,7 @@ class PalletDetector:
                         continue
                 ref = _median(refs, members)
                 dets, rejs = self._examine_plane(
-                    cache, lf, vp_level, plane, cent[members], ref, cl.index, timer, prep.forward
+                    cache, lf, vp_level, plane, plane_cent, ref, cl.index, timer, prep.forward
                 )
                 # Planes come strongest first; a weaker plane through the same face (a side,
                 # a slant across the blocks) must not replace the face it cuts.
@@ -797,16 +798,12 @@ def _noise_fringe(
     if not rejected or len(cent_level) < 2:
         return None
     n = plane.normal
+    parallel = [o for o in rejected if abs(float(o.normal @ n)) >= _FRINGE_MAX_ANGLE_COS]
+    if not parallel:  # (before the centroid: most planes have none)
+        return None
     ab = cent_level[:, :2].astype(np.float64)
     centre = ab.mean(axis=0)
-    near = False
-    for other in rejected:
-        if abs(float(other.normal @ n)) < _FRINGE_MAX_ANGLE_COS:
-            continue
-        if abs(float(other.normal @ centre) + other.offset) <= _FRINGE_MAX_OFFSET_M:
-            near = True
-            break
-    if not near:
+    if all(abs(float(o.normal @ centre) + o.offset) > _FRINGE_MAX_OFFSET_M for o in parallel):
         return None
     s = np.sort(ab @ plane.lateral)
     span = float(s[-1] - s[0])

@@ -1013,10 +1013,6 @@ def match_templates(
             radius,
             6,
         )
-        nks_l = nks.tolist()
-        for u in packed.unique_of:
-            nk = max(nks_l[u], 0)
-            per_t.append((AG[u, :nk], COV[u, :nk]))
         # The candidates in the order the loop below would list them: template by template,
         # each one's peaks (-1: none) in rank order; then judged in one compiled pass.
         U = np.asarray(packed.unique_of, dtype=np.int64)
@@ -1026,6 +1022,10 @@ def match_templates(
             return _judge_candidates(
                 grid, templates, config, max_matches, view, pad, U, peaks, PV, found
             )
+        nks_l = nks.tolist()  # no candidate: the scores tell the best coverage seen
+        for u in packed.unique_of:
+            nk = max(nks_l[u], 0)
+            per_t.append((AG[u, :nk], COV[u, :nk]))
     else:
         seen: dict[int, tuple[F64, F64]] = {}
         for ti, kern in enumerate(kernels):
