@@ -259,10 +259,11 @@ if HAVE_NUMBA:
 
     @njit
     def count_valid(d, limit):  # pragma: no cover - compiled
-        """Pixels of ``d`` in (0, inf), counted row by row until there are ``limit``."""
+        """Pixels of ``d`` in (0, inf), counted row by row until there are ``limit``: from
+        the bottom row up, where a camera sees the floor (the top rows often see nothing)."""
         H, W = d.shape
         n = 0
-        for r in range(H):
+        for r in range(H - 1, -1, -1):
             for c in range(W):
                 v = d[r, c]
                 n += 1 if v > 0 and v < np.inf else 0
