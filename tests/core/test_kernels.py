@@ -56,8 +56,10 @@ def test_read_only_depth_detects_the_same(frame):
 def test_count_valid():
     d = np.array([[1.0, np.nan, -2.0, -0.0], [np.inf, 0.0, 3.0, 4.0], [5.0, 6.0, 0, 0]], np.float32)
     assert K.count_valid(d, d.size) == 5
-    assert K.count_valid(d, 1) == 1  # stops after the row that reaches the limit
-    assert K.count_valid(d, 2) == 3
+    # Bottom row up, stopping after the row that reaches the limit.
+    assert K.count_valid(d, 1) == 2
+    assert K.count_valid(d, 3) == 4
+    assert K.count_valid(d, 5) == 5
     assert K.count_valid(np.zeros((0, 4), np.float32), 3) == 0
 
 
