@@ -839,18 +839,18 @@ if HAVE_NUMBA:
 
     @njit
     def _floor_noise(res, rng, mask):  # pragma: no cover - compiled
+        # The masked residuals and ranges in one pass without a branch (each written, kept by
+        # the count): the inliers are scattered, and a branch on each mispredicted.
+        N = len(mask)
+        r = np.empty(N)
+        z = np.empty(N)
         m = 0
-        for i in range(len(mask)):
-            if mask[i]:
-                m += 1
-        r = np.empty(m)
-        z = np.empty(m)
-        j = 0
-        for i in range(len(mask)):
-            if mask[i]:
-                r[j] = res[i]
-                z[j] = rng[i]
-                j += 1
+        for i in range(N):
+            r[m] = res[i]
+            z[m] = rng[i]
+            m += 1 if mask[i] else 0
+        r = r[:m]
+        z = z[:m]
         if m < 50:
             return 1.4826 * _median_scratch(np.abs(r)) if m > 0 else 0.0, 0.0
         per = m // 6
@@ -2223,7 +2223,7 @@ if HAVE_NUMBA:
         top = np.float32(h_top)
         sigma = np.nan
         count = 0
-        sel = np.zeros(N, np.bool_)
+        picked = np.empty(N, np.int64)  # the selected samples, ascending (no second pass)
         for it in range(iters):
             count = 0
             if it:
@@ -2237,26 +2237,24 @@ if HAVE_NUMBA:
                         _, crossed, si, hi = _crossing32(pl, level[i, 0], level[i, 1], level[i, 2])
                         if crossed and hi >= lo and hi <= top:
                             ok = _in_columns(si - sc, cols)
-                    sel[i] = ok
+                    picked[count] = i
                     count += ok
             else:
                 for i in range(N):
                     ok = abs(d[i]) <= t32 and h[i] >= lo and h[i] <= top
                     if ok:
                         ok = _in_columns(s[i] - sc, cols)
-                    sel[i] = ok
+                    picked[count] = i
                     count += ok
             if count < 10:
                 return False, n, off, org, sigma, count
             ab = np.empty((count, 2))
             res = np.empty(count)
-            j = 0
-            for i in range(N):
-                if sel[i]:
-                    ab[j, 0] = level[i, 0]
-                    ab[j, 1] = level[i, 1]
-                    res[j] = ab[j, 0] * n[0] + ab[j, 1] * n[1] + off
-                    j += 1
+            for j in range(count):
+                i = picked[j]
+                ab[j, 0] = level[i, 0]
+                ab[j, 1] = level[i, 1]
+                res[j] = ab[j, 0] * n[0] + ab[j, 1] * n[1] + off
             med = _median_scratch(res.copy())
             sigma = max(1.4826 * _median_scratch(np.abs(res - med)), min_sigma)
             w = np.empty(count)
