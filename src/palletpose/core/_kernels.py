@@ -1205,13 +1205,15 @@ if HAVE_NUMBA:
             a0, a1, a2, o = normals[t, 0], normals[t, 1], normals[t, 2], offsets[t]
             m = 0
             for i in range(N):
-                if (
-                    abs(pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + o)
+                # Each weight written, kept by the count: no branch on the scattered inliers.
+                g = sig[i] + 0.002
+                w[m] = 1.0 / (g * g)
+                m += (
+                    1
+                    if abs(pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + o)
                     <= 0.004 + 3.0 * sig[i]
-                ):
-                    g = sig[i] + 0.002
-                    w[m] = 1.0 / (g * g)
-                    m += 1
+                    else 0
+                )
             scores[t] = _numpy_sum(w[:m])
         return scores
 
