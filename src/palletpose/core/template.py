@@ -780,10 +780,45 @@ def _check_parts_compiled(
         float(config.min_pocket_open),
         float(config.min_column_solid),
     )
+    return _part_results(pv, cv, kind, i, value, config)
+
+
+def _part_results(
+    pv: F64, cv: F64, kind: int, i: int, value: float, config: TemplateConfig
+) -> tuple[list[float | None], list[float | None], str, float | None, float | None]:
+    """``check_parts``' result from the compiled check's shares (NaN: not observed) and its
+    first failure (``_part_failure``'s codes)."""
     # NaN (not observed) is None; x != x tells NaN on the list's Python floats.
     pocket_vals = [None if x != x else x for x in pv.tolist()]
     col_vals = [None if x != x else x for x in cv.tolist()]
     return pocket_vals, col_vals, *_part_failure(int(kind), int(i), float(value), config)
+
+
+def _low_agreement(
+    tmpl: FaceTemplate, s_center: float, ag: float, cov: float, config: TemplateConfig
+) -> TemplateMatch:
+    """A candidate rejected before its parts are checked: its agreement is too low."""
+    m = TemplateMatch(tmpl, s_center, ag, cov, [], [], False)
+    m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
+    return m
+
+
+def _checked_match(
+    tmpl: FaceTemplate,
+    s_center: float,
+    ag: float,
+    cov: float,
+    parts: tuple[list[float | None], list[float | None], str, float | None, float | None],
+) -> TemplateMatch:
+    """A candidate with its part checks (``check_parts``' result): passed, or failed with
+    the first failure's reason."""
+    pockets, cols, reason, value, thr = parts
+    m = TemplateMatch(tmpl, s_center, ag, cov, pockets, cols, False)
+    if reason:
+        m.reason, m.value, m.threshold = reason, value, thr
+    else:
+        m.passed = True
+    return m
 
 
 def agreement_at(
@@ -1097,16 +1132,9 @@ def _judge_candidates_py(
             break
         if ag < config.min_score:
             if owner is None and not any(abs(r.s_center - s_center) < 0.3 for r in rejected):
-                m = TemplateMatch(tmpl, s_center, ag, cov, [], [], False)
-                m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
-                rejected.append(m)
+                rejected.append(_low_agreement(tmpl, s_center, ag, cov, config))
             continue
-        pockets, cols, reason, value, thr = check_parts(grid, tmpl, s_center, config, view)
-        m = TemplateMatch(tmpl, s_center, ag, cov, pockets, cols, False)
-        if reason:
-            m.reason, m.value, m.threshold = reason, value, thr
-        else:
-            m.passed = True
+        m = _checked_match(tmpl, s_center, ag, cov, check_parts(grid, tmpl, s_center, config, view))
         if m.passed and owner is not None:
             owner.alternatives.append(m)
         elif m.passed:
@@ -1171,19 +1199,17 @@ def _judge_candidates(
         s_center = grid.s0 + (offs_l[c] - pad) * grid.cell + tmpl.width / 2
         _rank, ag, cov = vals_l[c]
         if r == 3:
-            m = TemplateMatch(tmpl, s_center, ag, cov, [], [], False)
-            m.reason, m.value, m.threshold = "template agreement too low", ag, config.min_score
-            rejected.append(m)
+            rejected.append(_low_agreement(tmpl, s_center, ag, cov, config))
             continue
-        # NaN (not observed) is None; x != x tells NaN on the list's Python floats.
-        pockets_open = [None if x != x else x for x in pv[j, : len(tmpl.pockets)].tolist()]
-        cols_solid = [None if x != x else x for x in cv[j, : len(tmpl.columns)].tolist()]
-        reason, value, thr = _part_failure(int(kinds[j]), int(fail_i[j]), float(fail_v[j]), config)
-        m = TemplateMatch(tmpl, s_center, ag, cov, pockets_open, cols_solid, False)
-        if reason:
-            m.reason, m.value, m.threshold = reason, value, thr
-        else:
-            m.passed = True
+        parts = _part_results(
+            pv[j, : len(tmpl.pockets)],
+            cv[j, : len(tmpl.columns)],
+            kinds[j],
+            fail_i[j],
+            fail_v[j],
+            config,
+        )
+        m = _checked_match(tmpl, s_center, ag, cov, parts)
         if r == 1:
             accepted.append(m)
         elif r == 2:
