@@ -10,7 +10,8 @@ wall 3 / 4 m away, two seeds each: a wide, dense face plane beside a wall.
 Each frame is detected twice: as the detector does (weaker planes that are the fringe of a
 rejected wall plane are not examined) and with that check off. The report counts the
 frames whose detections differ (bit for bit), the pallets found either way (the benchmark's
-one-to-one matching: centre within 0.15 m, normal within 15°) and the fringe planes rejected. The figures behind ``core.detector._noise_fringe``'s thresholds.
+one-to-one matching: centre within 0.15 m, normal within 15°) and the fringe planes rejected.
+The figures behind ``core.detector._noise_fringe``'s thresholds.
 """
 
 from __future__ import annotations

@@ -52,6 +52,7 @@ __all__ = [
     "band_compact",
     "band_keep",
     "band_select",
+    "body_share",
     "check_parts",
     "classify_weights",
     "clean_states",
@@ -78,6 +79,7 @@ __all__ = [
     "floor_refine_pick",
     "floor_scores",
     "floor_seeds",
+    "fringe_share",
     "gather_crossings",
     "generic_runs",
     "grid_integrals",
@@ -93,6 +95,7 @@ __all__ = [
     "outer_edge",
     "part_integrals",
     "pixel_points",
+    "plane_span",
     "polish_face",
     "quad_row_bounds",
     "rail_run",
@@ -2926,6 +2929,112 @@ if HAVE_NUMBA:
         return s_min, s_max, s_mid, widest_band_gap(s_vox, h, lo, hi)
 
     @njit
+    def _rows_dot(d, v):  # pragma: no cover - compiled
+        """``d @ v`` (N×K by K) as numpy computes it: BLAS, whose fused multiply-adds a plain
+        loop would not repeat; numpy takes one row as a vector dot (as here), more as gemv."""
+        if d.shape[0] == 1:
+            out = np.empty(1)
+            out[0] = np.dot(d[0], v)
+            return out
+        return np.dot(d, v)
+
+    @njit
+    def plane_span(cent, normal, offset, ref, lo, hi):  # pragma: no cover - compiled
+        """A face plane's set-up from its voxel centroids ``cent`` (float32 N×3), as
+        ``detector._examine_plane`` computes it in numpy: the centroids' mean (a, b) moved onto
+        the plane (the face frame's origin), then ``face_voxel_span`` of the lateral
+        coordinates from there (least, greatest, median, widest pocket-band gap)."""
+        n = cent.shape[0]
+        ab = np.empty((n, 2))
+        for i in range(n):
+            ab[i, 0] = cent[i, 0]
+            ab[i, 1] = cent[i, 1]
+        c_ab = column_means(ab)
+        k = np.dot(normal, c_ab) + offset
+        origin = np.empty(2)
+        origin[0] = c_ab[0] - normal[0] * k
+        origin[1] = c_ab[1] - normal[1] * k
+        for i in range(n):
+            ab[i, 0] = ab[i, 0] - origin[0]
+            ab[i, 1] = ab[i, 1] - origin[1]
+        lat = np.empty(2)
+        lat[0] = normal[1]
+        lat[1] = -normal[0]
+        s_min, s_max, s_mid, gap = face_voxel_span(_rows_dot(ab, lat), cent[:, 2], ref, lo, hi)
+        return origin, s_min, s_max, s_mid, gap
+
+    @njit
+    def fringe_share(
+        cent, lat, normals, offsets, off_max, density, window, voxel, share_max
+    ):  # pragma: no cover - compiled
+        """``detector._noise_fringe`` after its parallel planes (``normals``, ``offsets``) are
+        chosen: the share of the voxels ``cent`` (float32 N×3) in the densest window ``window``
+        wide along ``lat``, or -1 where the plane is no fringe of them (none within ``off_max``
+        of the voxels' mean, dense enough, or a share of ``share_max`` or more)."""
+        n = cent.shape[0]
+        ab = np.empty((n, 2))
+        for i in range(n):
+            ab[i, 0] = cent[i, 0]
+            ab[i, 1] = cent[i, 1]
+        c = column_means(ab)
+        near = False
+        for j in range(len(offsets)):
+            d = np.dot(normals[j], c) + offsets[j]
+            if not abs(d) > off_max:
+                near = True
+                break
+        if not near:
+            return -1.0
+        s = np.sort(_rows_dot(ab, lat))
+        span = s[n - 1] - s[0]
+        if n >= density * max(span, window) / voxel:
+            return -1.0  # dense: a row of faces, or one seen close
+        ends = np.searchsorted(s, s + window, side="right")
+        best = 0
+        for i in range(n):
+            if ends[i] - i > best:
+                best = ends[i] - i
+        share = float(best) / n
+        return share if share < share_max else -1.0
+
+    @njit
+    def body_share(cent, rows, offset, T, front, back, half_w):  # pragma: no cover - compiled
+        """``PalletDetector._share_on_detected``: the share of the level-frame voxels ``cent``
+        (float32 N×3; ``LevelFrame.from_level`` by ``rows`` and ``offset``) inside any of the
+        pallet boxes ``detector._in_body`` gives for the poses ``T`` (D×4×4) with the bounds
+        ``front``, ``back`` (D,) and ``half_w`` (D,)."""
+        n = cent.shape[0]
+        if n == 0:
+            return 0.0
+        q = np.empty((n, 3))
+        for i in range(n):
+            q[i, 0] = cent[i, 0]
+            q[i, 1] = cent[i, 1]
+            q[i, 2] = cent[i, 2]
+            q[i, 2] -= offset
+        pts = np.dot(q, rows)
+        on = np.zeros(n, np.bool_)
+        d = np.empty((n, 3))
+        for k in range(T.shape[0]):
+            R = np.ascontiguousarray(T[k, :3, :3])
+            for i in range(n):
+                for a in range(3):
+                    d[i, a] = pts[i, a] - T[k, a, 3]
+            p = np.dot(d, R)
+            for i in range(n):
+                inside = (
+                    (p[i, 0] > front)
+                    & (p[i, 0] < back[k])
+                    & (abs(p[i, 1]) < half_w[k])
+                    & (abs(p[i, 2]) < 0.2)
+                )
+                on[i] = on[i] | inside
+        m = 0
+        for i in range(n):
+            m += on[i]
+        return m / n
+
+    @njit
     def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled
         """Rows and columns of the valid pixels of the lattice ``depth[r0::step, ::step]``,
         in ``np.nonzero``'s (row-major) order."""
@@ -3383,4 +3492,5 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
+    plane_span = fringe_share = body_share = None  # type: ignore[assignment]
     floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

@@ -366,6 +366,19 @@ class PalletDetector:
         self, lf: LevelFrame, cent_level: NDArray[np.float32], dets: list[Detection]
     ) -> float:
         """Share of the voxels that lie in the body of one of ``dets`` (pallet frame box)."""
+        if _k.HAVE_NUMBA and cent_level.dtype == np.float32 and cent_level.flags.c_contiguous:
+            # _in_body's bounds, as it computes them; the boxes in one compiled pass.
+            return float(
+                _k.body_share(
+                    cent_level,
+                    np.ascontiguousarray(lf.rows, dtype=np.float64),
+                    float(lf.offset),
+                    np.array([d.T_camera_pallet for d in dets], dtype=np.float64),
+                    -_ON_DETECTED_FRONT_M,
+                    np.array([self._depth_of(d) + 0.05 for d in dets]),
+                    np.array([d.face_width_m / 2 + 0.05 for d in dets]),
+                )
+            )
         pts = lf.from_level(cent_level.astype(np.float64))
         on = np.zeros(len(pts), dtype=bool)
         for d in dets:
@@ -388,19 +401,8 @@ class PalletDetector:
     ) -> tuple[list[Detection], list[Rejection]]:
         cfg = self.config
         tc = cfg.template
-        lat = plane.lateral
-        ab64 = inlier_cent[:, :2].astype(np.float64)
-        c_ab = _k.column_means(ab64) if _k.HAVE_NUMBA else ab64.mean(axis=0)
-        origin = c_ab - plane.normal * (plane.normal @ c_ab + plane.offset)
+        origin, s_min, s_max, s_mid, gap = _plane_span(plane, inlier_cent, ref)
         face = FaceFrame(plane.normal.astype(np.float64), float(plane.offset), origin, ref)
-        s_vox = (ab64 - origin) @ lat
-        if _k.HAVE_NUMBA:
-            s_min, s_max, s_mid, gap = _k.face_voxel_span(
-                s_vox, inlier_cent[:, 2], np.float32(ref), np.float32(0.03), np.float32(0.09)
-            )
-        else:
-            s_min, s_max, s_mid = float(s_vox.min()), float(s_vox.max()), _median(s_vox)
-            gap = _widest_pocket_gap(s_vox, inlier_cent[:, 2] - np.float32(ref))
         # Evidence a little beyond the face's voxels (for its outer edges); templates may
         # hang out of that range, where the cells count as unobserved.
         s_lo = s_min - 0.15
@@ -774,6 +776,31 @@ def verify_face(
     return support, float(np.mean(behind))
 
 
+def _plane_span(
+    plane: FacePlane, inlier_cent: NDArray[np.floating], ref: float
+) -> tuple[F64, float, float, float, float]:
+    """A face plane's frame origin (its voxels' mean (a, b) moved onto the plane) and the
+    voxels' lateral coordinates from there: least, greatest, median, and the widest gap in
+    the pocket band (3-9 cm above ``ref``)."""
+    if _k.HAVE_NUMBA and inlier_cent.dtype == np.float32 and inlier_cent.flags.c_contiguous:
+        # In one compiled call (numpy's values: its BLAS products included).
+        origin, s_min, s_max, s_mid, gap = _k.plane_span(
+            inlier_cent,
+            np.asarray(plane.normal, dtype=np.float64),
+            float(plane.offset),
+            np.float32(ref),
+            np.float32(0.03),
+            np.float32(0.09),
+        )
+        return origin, float(s_min), float(s_max), float(s_mid), float(gap)
+    ab64 = inlier_cent[:, :2].astype(np.float64)
+    c_ab = ab64.mean(axis=0)
+    origin = c_ab - plane.normal * (plane.normal @ c_ab + plane.offset)
+    s_vox = (ab64 - origin) @ plane.lateral
+    gap = _widest_pocket_gap(s_vox, inlier_cent[:, 2] - np.float32(ref))
+    return origin, float(s_vox.min()), float(s_vox.max()), _median(s_vox), gap
+
+
 def _noise_fringe(
     plane: FacePlane,
     cent_level: NDArray[np.float32],
@@ -801,6 +828,19 @@ def _noise_fringe(
     parallel = [o for o in rejected if abs(float(o.normal @ n)) >= _FRINGE_MAX_ANGLE_COS]
     if not parallel:  # (before the centroid: most planes have none)
         return None
+    if _k.HAVE_NUMBA and cent_level.dtype == np.float32 and cent_level.flags.c_contiguous:
+        share = _k.fringe_share(
+            cent_level,
+            np.asarray(plane.lateral, dtype=np.float64),
+            np.array([o.normal for o in parallel], dtype=np.float64),
+            np.array([o.offset for o in parallel], dtype=np.float64),
+            _FRINGE_MAX_OFFSET_M,
+            _FRINGE_COLUMN_DENSITY,
+            float(window_m),
+            float(voxel_m),
+            _FRINGE_WINDOW_SHARE,
+        )
+        return share if share >= 0 else None
     ab = cent_level[:, :2].astype(np.float64)
     centre = ab.mean(axis=0)
     if all(abs(float(o.normal @ centre) + o.offset) > _FRINGE_MAX_OFFSET_M for o in parallel):

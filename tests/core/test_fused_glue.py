@@ -1,0 +1,114 @@
+"""The numpy steps between the detector's stages, fused into compiled calls, give numpy's values.
+
+Each fused call takes float32 voxels; the numpy code it replaces is run beside it on every call
+the detector makes on real benchmark frames, and the two must agree bit for bit (BLAS products
+included: the compiled calls use the BLAS routines numpy's products do).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import palletpose.core.detector as det_mod
+from palletpose import PalletDetector
+from palletpose.bench import prepare_frames
+from palletpose.core import _kernels as _k
+
+pytestmark = pytest.mark.skipif(not _k.HAVE_NUMBA, reason="the fused calls need numba")
+
+
+@pytest.fixture(scope="module")
+def frames():
+    # One pallet, clutter and decoys, a wall half the time: planes of every kind.
+    return prepare_frames("d435", 12, seed=5).frames
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray):
+        return a.dtype == np.asarray(b).dtype and np.array_equal(a, b)
+    return type(a) is type(b) and (a == b or (a != a and b != b))
+
+
+def _plane_span_numpy(plane, cent, ref):
+    # The steps plane_span replaced: numpy's mean and BLAS products, then the span kernel.
+    ab64 = cent[:, :2].astype(np.float64)
+    c_ab = ab64.mean(axis=0)
+    origin = c_ab - plane.normal * (plane.normal @ c_ab + plane.offset)
+    s_vox = (ab64 - origin) @ plane.lateral
+    span = _k.face_voxel_span(
+        s_vox, cent[:, 2], np.float32(ref), np.float32(0.03), np.float32(0.09)
+    )
+    return (origin, *(float(v) for v in span))
+
+
+def test_plane_span_as_numpy_computes_it(frames, monkeypatch):
+    real = det_mod._plane_span
+    calls = []
+
+    def both(plane, cent, ref):
+        got = real(plane, cent, ref)
+        assert cent.dtype == np.float32 and cent.flags.c_contiguous  # the fused call ran
+        calls.append(_same(got, _plane_span_numpy(plane, cent, ref)))
+        return got
+
+    monkeypatch.setattr(det_mod, "_plane_span", both)
+    det = PalletDetector()
+    found = sum(len(det.detect(f.depth).detections) for f in frames)
+    assert found >= 10 and len(calls) >= 40
+    assert all(calls), f"{calls.count(False)} of {len(calls)} plane set-ups differ"
+
+
+def test_noise_fringe_as_numpy_computes_it(frames, monkeypatch):
+    real = det_mod._noise_fringe
+    calls = []
+
+    def both(plane, cent, rejected, window_m, voxel_m=0.02):
+        got = real(plane, cent, rejected, window_m, voxel_m)
+        if rejected:
+            calls.append((got, real(plane, cent.astype(np.float64), rejected, window_m, voxel_m)))
+        return got
+
+    monkeypatch.setattr(det_mod, "_noise_fringe", both)
+    det = PalletDetector()
+    for f in frames:
+        det.detect(f.depth)
+    assert len(calls) >= 10
+    assert all(a == b for a, b in calls)
+    # Both outcomes occur: fringes found (a share) and planes left to be examined (None).
+    assert any(a is None for a, _ in calls)
+
+
+def test_noise_fringe_share_on_a_wall_fringe():
+    # A fringe 7 cm in front of a rejected wall: 40 voxels along 6 m, one of its windows
+    # holds the largest share (brute force over every window start).
+    rng = np.random.default_rng(3)
+    wall = det_mod.FacePlane(np.array([-1.0, 0.0]), 3.0, np.arange(0), 0.0)
+    fringe = det_mod.FacePlane(np.array([-1.0, 0.0]), 2.93, np.arange(0), 0.0)
+    b = rng.uniform(-3.0, 3.0, 40)
+    cent = np.column_stack([np.full(40, 2.93), b, rng.uniform(0.02, 0.18, 40)]).astype(np.float32)
+    got = det_mod._noise_fringe(fringe, cent, [wall], 1.25)
+    s = np.sort(cent[:, :2].astype(np.float64) @ fringe.lateral)
+    brute = max(int(np.sum((s >= x) & (s <= x + 1.25))) for x in s) / len(s)
+    assert got == pytest.approx(brute, abs=0) and got < 0.6
+    assert got == det_mod._noise_fringe(fringe, cent.astype(np.float64), [wall], 1.25)
+
+
+def test_share_on_detected_as_numpy_computes_it(frames, monkeypatch):
+    real = PalletDetector._share_on_detected
+    calls = []
+
+    def both(self, lf, cent, dets):
+        got = real(self, lf, cent, dets)
+        calls.append((got, real(self, lf, cent.astype(np.float64), dets)))
+        return got
+
+    monkeypatch.setattr(PalletDetector, "_share_on_detected", both)
+    det = PalletDetector()
+    for f in frames:
+        det.detect(f.depth)
+    assert len(calls) >= 5
+    assert all(type(a) is float and a == b for a, b in calls)
+    assert max(a for a, _ in calls) >= det_mod._ON_DETECTED_SHARE  # planes on a pallet
