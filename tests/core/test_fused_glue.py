@@ -112,3 +112,34 @@ def test_share_on_detected_as_numpy_computes_it(frames, monkeypatch):
     assert len(calls) >= 5
     assert all(type(a) is float and a == b for a, b in calls)
     assert max(a for a, _ in calls) >= det_mod._ON_DETECTED_SHARE  # planes on a pallet
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 300, 3000])
+def test_floor_inlier_rms_as_numpy_computes_it(n):
+    rng = np.random.default_rng(n)
+    pts = rng.normal(size=(n, 3)) * [2.0, 0.5, 3.0] + [0.0, 0.4, 2.0]
+    normal = np.array([0.01, -0.999, 0.04])
+    normal /= np.linalg.norm(normal)
+    offset = 0.41
+    mask = rng.random(n) < 0.7
+    mask[0] = True
+    count, rms = _k.inlier_rms(pts, normal, offset, mask)
+    res = (pts @ normal)[mask] + offset
+    assert count == len(res)
+    assert rms == float(np.sqrt(np.mean(res**2)))  # bit for bit
+    assert _k.inlier_rms(pts, normal, offset, np.zeros(n, bool)) == (0, 0.0)
+
+
+def test_point_from_level_as_numpy_computes_it():
+    from palletpose.core.band import LevelFrame
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        up = rng.normal(size=3) * 0.05 + [0.0, -1.0, 0.0]
+        up /= np.linalg.norm(up)
+        fwd = np.array([0.0, 0.0, 1.0]) - up * up[2]
+        fwd /= np.linalg.norm(fwd)
+        lf = LevelFrame(fwd, np.cross(up, fwd), up, float(rng.uniform(0.2, 2.0)))
+        for q in (rng.normal(size=3), rng.normal(size=3).astype(np.float32)):
+            want = lf.from_level(np.asarray(q)[None])[0]
+            assert lf.point_from_level(q) == (float(want[0]), float(want[1]), float(want[2]))

@@ -83,6 +83,7 @@ __all__ = [
     "gather_crossings",
     "generic_runs",
     "grid_integrals",
+    "inlier_rms",
     "knn_mean_distances",
     "lateral_sse",
     "lattice_above",
@@ -96,6 +97,7 @@ __all__ = [
     "part_integrals",
     "pixel_points",
     "plane_span",
+    "point_from_level",
     "polish_face",
     "quad_row_bounds",
     "rail_run",
@@ -3035,6 +3037,33 @@ if HAVE_NUMBA:
         return m / n
 
     @njit
+    def inlier_rms(pts, normal, offset, inliers):  # pragma: no cover - compiled
+        """``floor._estimate``'s count and rms of the residuals ``(pts @ normal)[inliers] +
+        offset`` (numpy's BLAS product and pairwise mean)."""
+        r = _rows_dot(pts, normal)
+        sq = np.empty(len(r))
+        m = 0
+        for i in range(len(r)):
+            v = r[i] + offset
+            sq[m] = v * v
+            m += 1 if inliers[i] else 0
+        if m == 0:
+            return 0, 0.0
+        return m, np.sqrt(_numpy_sum(sq[:m]) / m)
+
+    @njit
+    def point_from_level(q, rows, offset):  # pragma: no cover - compiled
+        """``LevelFrame.from_level`` of one level point ``q`` (3,): its height less ``offset``,
+        times ``rows`` (numpy's BLAS product of a 1×3 by a 3×3), as three floats."""
+        p = np.empty((1, 3))
+        p[0, 0] = q[0]
+        p[0, 1] = q[1]
+        p[0, 2] = q[2]
+        p[0, 2] -= offset
+        r = np.dot(p, rows)
+        return r[0, 0], r[0, 1], r[0, 2]
+
+    @njit
     def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled
         """Rows and columns of the valid pixels of the lattice ``depth[r0::step, ::step]``,
         in ``np.nonzero``'s (row-major) order."""
@@ -3492,5 +3521,6 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
-    plane_span = fringe_share = body_share = None  # type: ignore[assignment]
+    plane_span = fringe_share = body_share = inlier_rms = None  # type: ignore[assignment]
+    point_from_level = None  # type: ignore[assignment]
     floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

@@ -70,6 +70,16 @@ class LevelFrame:
         q2[..., 2] -= self.offset
         return q2 @ self._rows
 
+    def point_from_level(self, q: NDArray) -> tuple[float, float, float]:
+        """:meth:`from_level` of one point, as three floats."""
+        if _k.HAVE_NUMBA:
+            x, y, z = _k.point_from_level(
+                np.asarray(q, dtype=np.float64).reshape(3), self._rows, float(self.offset)
+            )
+            return float(x), float(y), float(z)
+        p = self.from_level(np.asarray(q)[None])[0]
+        return float(p[0]), float(p[1]), float(p[2])
+
     def dir_from_level(self, v: NDArray) -> NDArray:
         return np.asarray(v, dtype=np.float64) @ self._rows
 

@@ -146,8 +146,7 @@ class _Centre:
 
     def __call__(self) -> tuple[float, float, float]:
         if self._value is None:
-            p = self._lf.from_level(np.asarray(self._level_point())[None])[0]
-            self._value = (float(p[0]), float(p[1]), float(p[2]))
+            self._value = self._lf.point_from_level(self._level_point())
         return self._value
 
 

@@ -147,9 +147,15 @@ def _estimate(
     ``pts`` and the camera height."""
     # Residuals of all samples, then the inliers' (each row's product is the same): a third
     # of the cost of copying the inlier rows out first.
-    res = (pts @ normal)[inliers] + offset
-    rms = float(np.sqrt(np.mean(res**2))) if len(res) else 0.0
-    fl = _describe(normal, offset, source, len(res), rms)
+    if _k.HAVE_NUMBA and pts.dtype == np.float64 and pts.flags.c_contiguous and len(pts):
+        count, rms = _k.inlier_rms(
+            pts, np.asarray(normal, dtype=np.float64), float(offset), inliers
+        )
+        fl = _describe(normal, offset, source, int(count), float(rms))
+    else:
+        res = (pts @ normal)[inliers] + offset
+        rms = float(np.sqrt(np.mean(res**2))) if len(res) else 0.0
+        fl = _describe(normal, offset, source, len(res), rms)
     if not frame.organized:
         fl.pitch_deg = fl.roll_deg = 0.0  # only meaningful for an optical camera
     fl.camera_height_m = float(normal @ frame.viewpoint + offset)
