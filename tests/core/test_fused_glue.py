@@ -143,3 +143,64 @@ def test_point_from_level_as_numpy_computes_it():
         for q in (rng.normal(size=3), rng.normal(size=3).astype(np.float32)):
             want = lf.from_level(np.asarray(q)[None])[0]
             assert lf.point_from_level(q) == (float(want[0]), float(want[1]), float(want[2]))
+
+
+def _cluster_gates_numpy(vox, config):
+    # The Python loop cluster_verdicts replaced, on cluster_cells' groups.
+    from palletpose.core.clustering import Cluster
+    from palletpose.types import Rejection
+
+    order, bounds, extents = _k.cluster_cells(
+        np.ascontiguousarray(vox.centroid[:, :2]), float(config.tolerance_m)
+    )
+    clusters, rejected = [], []
+    for k in np.flatnonzero(np.diff(bounds) >= config.min_voxels).tolist():
+        members = order[bounds[k] : bounds[k + 1]]
+        centre = tuple(float(x) for x in vox.centroid[members].mean(axis=0))
+        if len(members) > config.max_voxels:
+            rejected.append(
+                Rejection("cluster", "too many voxels", len(members), config.max_voxels, k, centre)
+            )
+        elif float(extents[k]) < config.min_extent_m:
+            rejected.append(
+                Rejection(
+                    "cluster",
+                    "narrower than a pallet face",
+                    float(extents[k]),
+                    config.min_extent_m,
+                    k,
+                    centre,
+                )
+            )
+        else:
+            clusters.append(Cluster(k, members))
+    return clusters, rejected
+
+
+@pytest.mark.parametrize("max_voxels", [20000, 40])
+def test_cluster_gates_as_numpy_computes_them(frames, monkeypatch, max_voxels):
+    from palletpose.config import DetectorConfig
+
+    real = det_mod.cluster_voxels
+    seen = []
+
+    def both(vox, config):
+        got = real(vox, config)
+        seen.append((got, _cluster_gates_numpy(vox, config)))
+        return got
+
+    monkeypatch.setattr(det_mod, "cluster_voxels", both)
+    cfg = DetectorConfig()
+    cfg.cluster.max_voxels = max_voxels  # 40: the "too many voxels" gate taken too
+    det = PalletDetector(cfg)
+    for f in frames[:6]:
+        det.detect(f.depth)
+    reasons = set()
+    for (cl, rej), (cl2, rej2) in seen:
+        assert [(c.index, c.voxels.tolist()) for c in cl] == [
+            (c.index, c.voxels.tolist()) for c in cl2
+        ]
+        assert rej == rej2
+        reasons |= {r.reason for r in rej}
+    assert "narrower than a pallet face" in reasons
+    assert ("too many voxels" in reasons) == (max_voxels == 40)

@@ -57,6 +57,7 @@ __all__ = [
     "classify_weights",
     "clean_states",
     "cluster_cells",
+    "cluster_verdicts",
     "column_means",
     "column_means32",
     "count_valid",
@@ -3064,6 +3065,43 @@ if HAVE_NUMBA:
         return r[0, 0], r[0, 1], r[0, 2]
 
     @njit
+    def cluster_verdicts(
+        order, bounds, extents, centroid, min_voxels, max_voxels, min_extent
+    ):  # pragma: no cover - compiled
+        """``clustering.cluster_voxels``' gates on the groups ``cluster_cells`` gave, for those
+        of ``min_voxels`` or more: their labels, verdicts (0 kept, 1 more than ``max_voxels``,
+        2 narrower than ``min_extent``) and, for the rejected, their voxels' float32 mean
+        (numpy's ``mean(axis=0)``)."""
+        G = len(bounds) - 1
+        m = 0
+        for k in range(G):
+            if bounds[k + 1] - bounds[k] >= min_voxels:
+                m += 1
+        ks = np.empty(m, np.int64)
+        verdict = np.zeros(m, np.int8)
+        centres = np.zeros((m, 3), np.float32)
+        j = 0
+        for k in range(G):
+            n = bounds[k + 1] - bounds[k]
+            if n < min_voxels:
+                continue
+            ks[j] = k
+            if n > max_voxels:
+                verdict[j] = 1
+            elif np.float64(extents[k]) < min_extent:
+                verdict[j] = 2
+            if verdict[j]:
+                c = np.zeros(3, np.float32)
+                for i in range(bounds[k], bounds[k + 1]):
+                    v = order[i]
+                    for d in range(3):
+                        c[d] += centroid[v, d]
+                for d in range(3):
+                    centres[j, d] = c[d] / np.float32(n)
+            j += 1
+        return ks, verdict, centres
+
+    @njit
     def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled
         """Rows and columns of the valid pixels of the lattice ``depth[r0::step, ::step]``,
         in ``np.nonzero``'s (row-major) order."""
@@ -3522,5 +3560,5 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
     plane_span = fringe_share = body_share = inlier_rms = None  # type: ignore[assignment]
-    point_from_level = None  # type: ignore[assignment]
+    point_from_level = cluster_verdicts = None  # type: ignore[assignment]
     floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

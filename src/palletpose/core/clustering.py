@@ -59,6 +59,42 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     if len(vox.count) == 0:
         return [], []
     extents: NDArray[np.float32] | None
+    if _k.HAVE_NUMBA and vox.centroid.dtype == np.float32 and vox.centroid.shape[1] == 3:
+        order, bounds, extents = _k.cluster_cells(
+            np.ascontiguousarray(vox.centroid[:, :2]), float(config.tolerance_m)
+        )
+        # The gates in the same compiled pass order; objects only for what they keep.
+        ks, verdicts, centres = _k.cluster_verdicts(
+            order,
+            bounds,
+            extents,
+            np.ascontiguousarray(vox.centroid),
+            int(config.min_voxels),
+            int(config.max_voxels),
+            float(config.min_extent_m),
+        )
+        clusters: list[Cluster] = []
+        rejected: list[Rejection] = []
+        for k, verdict, c in zip(ks.tolist(), verdicts.tolist(), centres.tolist(), strict=True):
+            if verdict == 0:
+                clusters.append(Cluster(k, order[bounds[k] : bounds[k + 1]]))
+            elif verdict == 1:
+                n = int(bounds[k + 1] - bounds[k])
+                rejected.append(
+                    Rejection("cluster", "too many voxels", n, config.max_voxels, k, tuple(c))
+                )
+            else:
+                rejected.append(
+                    Rejection(
+                        "cluster",
+                        "narrower than a pallet face",
+                        float(extents[k]),
+                        config.min_extent_m,
+                        k,
+                        tuple(c),
+                    )
+                )
+        return clusters, rejected
     if _k.HAVE_NUMBA:
         order, bounds, extents = _k.cluster_cells(
             np.ascontiguousarray(vox.centroid[:, :2]), float(config.tolerance_m)
