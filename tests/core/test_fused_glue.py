@@ -204,3 +204,16 @@ def test_cluster_gates_as_numpy_computes_them(frames, monkeypatch, max_voxels):
         reasons |= {r.reason for r in rej}
     assert "narrower than a pallet face" in reasons
     assert ("too many voxels" in reasons) == (max_voxels == 40)
+
+
+@pytest.mark.parametrize("n", [1, 2, 13, 200])
+def test_plane_members_as_numpy_computes_them(n):
+    rng = np.random.default_rng(n)
+    cent = rng.normal(size=(500, 3)).astype(np.float32)
+    refs = rng.normal(size=500).astype(np.float32) * np.float32(0.01)
+    idx_keep = np.sort(rng.choice(500, 400, replace=False))
+    inliers = np.sort(rng.choice(400, n, replace=False))
+    members, plane_cent, ref = _k.plane_members(cent, refs, idx_keep, inliers)
+    assert np.array_equal(members, idx_keep[inliers])
+    assert plane_cent.dtype == np.float32 and np.array_equal(plane_cent, cent[idx_keep[inliers]])
+    assert float(ref) == float(np.median(refs[idx_keep[inliers]]))

@@ -97,6 +97,7 @@ __all__ = [
     "outer_edge",
     "part_integrals",
     "pixel_points",
+    "plane_members",
     "plane_span",
     "point_from_level",
     "polish_face",
@@ -3102,6 +3103,20 @@ if HAVE_NUMBA:
         return ks, verdict, centres
 
     @njit
+    def plane_members(cent, refs, idx_keep, inliers):  # pragma: no cover - compiled
+        """A face plane's voxels among its cluster's: their indices ``idx_keep[inliers]``,
+        centroids ``cent[...]`` and references' median (``median_at``)."""
+        n = len(inliers)
+        members = np.empty(n, np.int64)
+        pc = np.empty((n, cent.shape[1]), cent.dtype)
+        for i in range(n):
+            v = idx_keep[inliers[i]]
+            members[i] = v
+            for d in range(cent.shape[1]):
+                pc[i, d] = cent[v, d]
+        return members, pc, _median_scratch(refs[members])
+
+    @njit
     def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled
         """Rows and columns of the valid pixels of the lattice ``depth[r0::step, ::step]``,
         in ``np.nonzero``'s (row-major) order."""
@@ -3560,5 +3575,5 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
     plane_span = fringe_share = body_share = inlier_rms = None  # type: ignore[assignment]
-    point_from_level = cluster_verdicts = None  # type: ignore[assignment]
+    point_from_level = cluster_verdicts = plane_members = None  # type: ignore[assignment]
     floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

@@ -274,8 +274,13 @@ class PalletDetector:
             in_cluster: list[Detection] = []
             rejected_planes: list[FacePlane] = []  # examined here and not detected
             for plane in planes:
-                members = idx_keep[plane.inliers]
-                plane_cent = cent[members]
+                if _k.HAVE_NUMBA and len(plane.inliers) and cent.dtype == refs.dtype == np.float32:
+                    members, plane_cent, ref = _k.plane_members(cent, refs, idx_keep, plane.inliers)
+                    ref = float(ref)
+                else:
+                    members = idx_keep[plane.inliers]
+                    plane_cent = cent[members]
+                    ref = _median(refs, members)
                 fringe = _noise_fringe(
                     plane, plane_cent, rejected_planes, self._fringe_window, cfg.cluster.voxel_m
                 )
@@ -311,7 +316,6 @@ class PalletDetector:
                             )
                         )
                         continue
-                ref = _median(refs, members)
                 dets, rejs = self._examine_plane(
                     cache, lf, vp_level, plane, plane_cent, ref, cl.index, timer, prep.forward
                 )
