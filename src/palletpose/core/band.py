@@ -39,7 +39,8 @@ class LevelFrame:
     # The axes as matrices, built once per frame (every candidate transforms a few points).
     @cached_property
     def _rows(self) -> F64:
-        return np.stack([self.e_a, self.e_b, self.e_h], axis=0)
+        # np.stack's values, without its set-up cost (a few microseconds, every frame).
+        return np.array((self.e_a, self.e_b, self.e_h))
 
     @property
     def rows(self) -> F64:
@@ -51,7 +52,7 @@ class LevelFrame:
     def columns(self) -> F64:
         """The axes as the columns of a 3×3 matrix: ``p @ columns`` (plus the offset on the
         third) is ``p`` in level coordinates."""
-        return np.stack([self.e_a, self.e_b, self.e_h], axis=1)
+        return np.ascontiguousarray(self._rows.T)
 
     @cached_property
     def _cols(self) -> dict[np.dtype, NDArray]:
