@@ -2455,7 +2455,9 @@ if HAVE_NUMBA:
         n2, off2, sig2 = _em_rounds(
             pa[:non], pb[:non], n, off, sigma, W, sigma_floor, vp[:2], fn, cos_max, 6
         )
-        return 2, n2, off2, org, sig2
+        # The origin moved onto the final plane (numpy's dot, as detector.polish_plane had it).
+        k = np.dot(n2, org) + off2
+        return 2, n2, off2, org - n2 * k, sig2
 
     @njit
     def _pairwise_mean(b, k):  # pragma: no cover - compiled

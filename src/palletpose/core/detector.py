@@ -1029,8 +1029,7 @@ def polish_plane(
         )
         if status == 0:
             return face, float(sigma)
-        if status == 2:
-            o = o - n * (n @ o + off)
+        # (status 2: the origin came back moved onto the final plane)
         return FaceFrame(n, float(off), o, face.reference), float(sigma)
     # Work on the samples that can matter (a margin covers the plane's small moves).
     sub = (
