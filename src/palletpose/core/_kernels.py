@@ -2945,16 +2945,22 @@ if HAVE_NUMBA:
         return np.dot(d, v)
 
     @njit
+    def _ab_of(cent):  # pragma: no cover - compiled
+        """The (a, b) columns of voxel centroids as float64 (``cent[:, :2].astype(float)``)."""
+        ab = np.empty((cent.shape[0], 2))
+        for i in range(cent.shape[0]):
+            ab[i, 0] = cent[i, 0]
+            ab[i, 1] = cent[i, 1]
+        return ab
+
+    @njit
     def plane_span(cent, normal, offset, ref, lo, hi):  # pragma: no cover - compiled
         """A face plane's set-up from its voxel centroids ``cent`` (float32 N×3), as
         ``detector._examine_plane`` computes it in numpy: the centroids' mean (a, b) moved onto
         the plane (the face frame's origin), then ``face_voxel_span`` of the lateral
         coordinates from there (least, greatest, median, widest pocket-band gap)."""
         n = cent.shape[0]
-        ab = np.empty((n, 2))
-        for i in range(n):
-            ab[i, 0] = cent[i, 0]
-            ab[i, 1] = cent[i, 1]
+        ab = _ab_of(cent)
         c_ab = column_means(ab)
         k = np.dot(normal, c_ab) + offset
         origin = np.empty(2)
@@ -2978,10 +2984,7 @@ if HAVE_NUMBA:
         wide along ``lat``, or -1 where the plane is no fringe of them (none within ``off_max``
         of the voxels' mean, dense enough, or a share of ``share_max`` or more)."""
         n = cent.shape[0]
-        ab = np.empty((n, 2))
-        for i in range(n):
-            ab[i, 0] = cent[i, 0]
-            ab[i, 1] = cent[i, 1]
+        ab = _ab_of(cent)
         c = column_means(ab)
         near = False
         for j in range(len(offsets)):
