@@ -92,7 +92,7 @@ def test_noise_fringe_share_on_a_wall_fringe():
     got = det_mod._noise_fringe(fringe, cent, [wall], 1.25)
     s = np.sort(cent[:, :2].astype(np.float64) @ fringe.lateral)
     brute = max(int(np.sum((s >= x) & (s <= x + 1.25))) for x in s) / len(s)
-    assert got == pytest.approx(brute, abs=0) and got < 0.6
+    assert got == brute and got < 0.6
     assert got == det_mod._noise_fringe(fringe, cent.astype(np.float64), [wall], 1.25)
 
 

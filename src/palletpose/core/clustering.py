@@ -8,6 +8,7 @@ Euclidean clustering that costs one labelling of a small 2D image instead of a k
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,11 +60,46 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
     if len(vox.count) == 0:
         return [], []
     extents: NDArray[np.float32] | None
-    if _k.HAVE_NUMBA and vox.centroid.dtype == np.float32 and vox.centroid.shape[1] == 3:
+    if _k.HAVE_NUMBA:
         order, bounds, extents = _k.cluster_cells(
             np.ascontiguousarray(vox.centroid[:, :2]), float(config.tolerance_m)
         )
-        # The gates in the same compiled pass order; objects only for what they keep.
+    else:
+        order, bounds, extents = _grouped(vox.centroid[:, :2], config.tolerance_m)
+    clusters: list[Cluster] = []
+    rejected: list[Rejection] = []
+    for k, verdict, value, centre in _gated(vox, order, bounds, extents, config):
+        if verdict == 0:
+            clusters.append(Cluster(k, order[bounds[k] : bounds[k + 1]]))
+        elif verdict == 1:
+            rejected.append(
+                Rejection("cluster", "too many voxels", value, config.max_voxels, k, centre)
+            )
+        else:
+            rejected.append(
+                Rejection(
+                    "cluster",
+                    "narrower than a pallet face",
+                    value,
+                    config.min_extent_m,
+                    k,
+                    centre,
+                )
+            )
+    return clusters, rejected
+
+
+def _gated(
+    vox: VoxelSet,
+    order: NDArray[np.intp],
+    bounds: NDArray[np.intp],
+    extents: NDArray[np.float32] | None,
+    config: ClusterConfig,
+) -> Iterator[tuple[int, int, float, tuple[float, ...] | None]]:
+    """The groups of ``min_voxels`` or more, each with its verdict (0 kept, 1 too many voxels,
+    2 too narrow), the value judged (voxel count, extent) and, when rejected, its centre."""
+    if extents is not None and vox.centroid.dtype == np.float32 and vox.centroid.shape[1] == 3:
+        # In one compiled pass: Python objects only for what the caller keeps.
         ks, verdicts, centres = _k.cluster_verdicts(
             order,
             bounds,
@@ -73,46 +109,19 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
             int(config.max_voxels),
             float(config.min_extent_m),
         )
-        clusters: list[Cluster] = []
-        rejected: list[Rejection] = []
         for k, verdict, c in zip(ks.tolist(), verdicts.tolist(), centres.tolist(), strict=True):
             if verdict == 0:
-                clusters.append(Cluster(k, order[bounds[k] : bounds[k + 1]]))
+                yield k, 0, 0.0, None
             elif verdict == 1:
-                n = int(bounds[k + 1] - bounds[k])
-                rejected.append(
-                    Rejection("cluster", "too many voxels", n, config.max_voxels, k, tuple(c))
-                )
+                yield k, 1, int(bounds[k + 1] - bounds[k]), tuple(c)
             else:
-                rejected.append(
-                    Rejection(
-                        "cluster",
-                        "narrower than a pallet face",
-                        float(extents[k]),
-                        config.min_extent_m,
-                        k,
-                        tuple(c),
-                    )
-                )
-        return clusters, rejected
-    if _k.HAVE_NUMBA:
-        order, bounds, extents = _k.cluster_cells(
-            np.ascontiguousarray(vox.centroid[:, :2]), float(config.tolerance_m)
-        )
-    else:
-        order, bounds, extents = _grouped(vox.centroid[:, :2], config.tolerance_m)
-    clusters: list[Cluster] = []
-    rejected: list[Rejection] = []
+                yield k, 2, float(extents[k]), tuple(c)
+        return
     # Specks (most labels) are not worth a diagnostic line each, nor a Python step.
     for k in np.flatnonzero(np.diff(bounds) >= config.min_voxels).tolist():
         members = order[bounds[k] : bounds[k + 1]]
         if len(members) > config.max_voxels:
-            c = vox.centroid[members]
-            rejected.append(
-                Rejection(
-                    "cluster", "too many voxels", len(members), config.max_voxels, k, _centre(c)
-                )
-            )
+            yield k, 1, len(members), _centre(vox.centroid[members])
             continue
         if extents is not None:
             extent = float(extents[k])
@@ -120,17 +129,6 @@ def cluster_voxels(vox: VoxelSet, config: ClusterConfig) -> tuple[list[Cluster],
             c = vox.centroid[members]
             extent = float(max(np.ptp(c[:, 0]), np.ptp(c[:, 1])))
         if extent < config.min_extent_m:
-            c = vox.centroid[members]
-            rejected.append(
-                Rejection(
-                    "cluster",
-                    "narrower than a pallet face",
-                    extent,
-                    config.min_extent_m,
-                    k,
-                    _centre(c),
-                )
-            )
+            yield k, 2, extent, _centre(vox.centroid[members])
             continue
-        clusters.append(Cluster(k, members))
-    return clusters, rejected
+        yield k, 0, 0.0, None
