@@ -643,6 +643,48 @@ def test_lattice_above_agrees_with_the_median():
     assert decided > 200
 
 
+def _lateral_sse_by_shift(p, w, edges, centers, shifts, cols, d0, d1, fine_bin):
+    """The lateral misfit shift by shift, bin by bin, in Python floats (the order the
+    compiled kernel must keep)."""
+    out = []
+    for sh in shifts:
+        acc = wsum = 0.0
+        for b in range(len(p)):
+            c = centers[b] - sh
+            if c < d0 or c > d1:
+                continue
+            tau = 0.0
+            for a, z in cols:
+                ov = min(edges[b + 1] - sh, z) - max(edges[b] - sh, a)
+                tau += ov if ov > 0 else 0.0
+            r = p[b] - tau / fine_bin
+            acc += w[b] * r * r
+            wsum += w[b]
+        out.append(acc / max(wsum, 1e-9))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lateral_sse_is_the_shift_by_shift_sum(seed):
+    """Every shift at once, bin by bin, gives the shift-by-shift sums bit for bit: columns
+    near and beyond the profile's ends, bins outside [d0, d1], empty bins."""
+    rng = np.random.default_rng(seed)
+    fb = 0.002
+    nbin = int(rng.integers(20, 400))
+    s_lo = float(rng.uniform(-0.6, -0.4))
+    edges = s_lo + np.arange(nbin + 1) * fb
+    centers = s_lo + (np.arange(nbin) + 0.5) * fb
+    p = rng.uniform(0, 1, nbin)
+    w = np.sqrt(rng.integers(0, 9, nbin).astype(np.float64))
+    starts = np.sort(rng.uniform(s_lo - 0.05, s_lo + nbin * fb + 0.05, 4))
+    cols = np.column_stack([starts, starts + rng.uniform(0.0, 0.15, 4)])
+    shifts = np.arange(-0.025, 0.025 + 1e-9, 0.001)
+    d0, d1 = float(centers[nbin // 8]), float(centers[-nbin // 8])
+    got = K.lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fb)
+    want = _lateral_sse_by_shift(p, w, edges, centers, shifts, cols, d0, d1, fb)
+    assert got.tobytes() == want.tobytes()
+
+
 def test_fine_profile_matches_numpy(monkeypatch):
     from palletpose.core import pose
     from palletpose.core.template import Evidence

@@ -469,40 +469,59 @@ if HAVE_NUMBA:
     def lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fine_bin):  # pragma: no cover
         """Weighted mean squared misfit of a fine solid-share profile ``p`` (weights ``w``,
         bin ``edges`` relative to the face centre) against the columns' step profile shifted
-        by each of ``shifts``; bins whose ``centers`` leave [d0, d1] do not count. Per shift,
-        the columns' overlap with every bin in a pass that vectorizes (``_shifted_overlap``),
-        then the sums in bin order."""
+        by each of ``shifts``; bins whose ``centers`` leave [d0, d1] do not count.
+
+        Bin by bin, every shift at once (``_overlap_row``, ``_sse_row``: loops over the
+        shifts, which vectorize): each shift's sums still run in bin order and each bin's
+        overlap in column order, so the values are those of a shift-by-shift pass. A column
+        that a bin cannot reach at any shift is skipped (it would add 0.0 at each)."""
         nbin = len(p)
-        out = np.empty(len(shifts))
-        tau = np.empty(nbin)
-        for j in range(len(shifts)):
-            sh = shifts[j]
-            _shifted_overlap(edges, sh, cols, tau)
-            acc = 0.0
-            wsum = 0.0
-            for b in range(nbin):
-                c = centers[b] - sh
-                if c < d0 or c > d1:
+        J = len(shifts)
+        sh_lo = np.inf
+        sh_hi = -np.inf
+        for j in range(J):
+            sh_lo = min(sh_lo, shifts[j])
+            sh_hi = max(sh_hi, shifts[j])
+        acc = np.zeros(J)
+        wsum = np.zeros(J)
+        row = np.empty(J)
+        for b in range(nbin):
+            for j in range(J):
+                row[j] = 0.0
+            e0 = edges[b]
+            e1 = edges[b + 1]
+            for q in range(cols.shape[0]):
+                a = cols[q, 0]
+                z = cols[q, 1]
+                # A bin's margin: the overlap test itself decides at the ends.
+                if e1 - sh_lo < a - fine_bin or e0 - sh_hi > z + fine_bin:
                     continue
-                r = p[b] - tau[b] / fine_bin
-                acc += w[b] * r * r
-                wsum += w[b]
-            out[j] = acc / max(wsum, 1e-9)
+                _overlap_row(e0, e1, shifts, a, z, row)
+            _sse_row(p[b], w[b], centers[b], shifts, d0, d1, fine_bin, row, acc, wsum)
+        out = np.empty(J)
+        for j in range(J):
+            out[j] = acc[j] / max(wsum[j], 1e-9)
         return out
 
     @njit_exact_vec
-    def _shifted_overlap(edges, sh, cols, tau):  # pragma: no cover - compiled
-        """``tau[b]``: the summed overlap of bin [edges[b], edges[b + 1]) shifted by ``-sh``
-        with the intervals ``cols`` (added in their order, as ``lateral_sse`` had them)."""
-        nbin = len(tau)
-        for b in range(nbin):
-            tau[b] = 0.0
-        for q in range(cols.shape[0]):
-            a = cols[q, 0]
-            z = cols[q, 1]
-            for b in range(nbin):
-                ov = min(edges[b + 1] - sh, z) - max(edges[b] - sh, a)
-                tau[b] += ov if ov > 0 else 0.0
+    def _overlap_row(e0, e1, shifts, a, z, row):  # pragma: no cover - compiled
+        """``row[j]`` += the overlap of the bin [e0, e1) shifted by ``-shifts[j]`` with the
+        interval [a, z] (zero where they do not overlap)."""
+        for j in range(len(shifts)):
+            sh = shifts[j]
+            ov = min(e1 - sh, z) - max(e0 - sh, a)
+            row[j] += ov if ov > 0 else 0.0
+
+    @njit_exact_vec
+    def _sse_row(pb, wb, cb, shifts, d0, d1, fine_bin, row, acc, wsum):  # pragma: no cover
+        """One bin's terms of every shift's misfit sums (``row``: its overlap at each shift;
+        a bin whose centre ``cb`` leaves [d0, d1] at a shift adds 0.0 there)."""
+        for j in range(len(shifts)):
+            c = cb - shifts[j]
+            inside = (c >= d0) & (c <= d1)
+            r = pb - row[j] / fine_bin
+            acc[j] += wb * r * r if inside else 0.0
+            wsum[j] += wb if inside else 0.0
 
     @njit
     def fine_profile(s, h, solid, through, s_lo, nbin, h0, h1, fine_bin):  # pragma: no cover
