@@ -425,11 +425,6 @@ if HAVE_NUMBA:
             np.float32(ref),
         )
 
-    @njit
-    def _distance32(pl, a, b):  # pragma: no cover - compiled
-        """Signed float32 distance of level point (a, b) to the plane ``pl`` (:func:`_plane32`)."""
-        return a * pl[1] + b * pl[2] + pl[3]
-
     @njit_exact_vec_inline
     def _crossing32(pl, a, b, c):  # pragma: no cover - compiled
         """The viewpoint→(a, b, c) ray against the plane ``pl`` (:func:`_plane32`), in float32
@@ -2208,13 +2203,36 @@ if HAVE_NUMBA:
         # (its copies fill the middle of the order): no second selection.
         return t, fill
 
-    @njit
-    def _in_columns(sr, cols):  # pragma: no cover - compiled
-        """Whether float32 ``sr`` lies in one of the intervals ``cols`` (bounds as float32)."""
-        for q in range(cols.shape[0]):
-            if sr >= np.float32(cols[q, 0]) and sr <= np.float32(cols[q, 1]):
-                return True
-        return False
+    @njit_exact_vec
+    def _refit_band_crossed(level, pl, t32, lo, top, sc, sr, take):  # pragma: no cover
+        """``refit_columns``' selection against the plane ``pl``: ``take`` whether a sample
+        lies within ``t32`` of it and its ray crosses it between ``lo`` and ``top``; ``sr``
+        its crossing's lateral offset from ``sc`` (float32, as ``_crossing32`` gives it)."""
+        for i in range(level.shape[0]):
+            f_q, crossed, si, hi = _crossing32(pl, level[i, 0], level[i, 1], level[i, 2])
+            take[i] = (abs(f_q) <= t32) & crossed & (hi >= lo) & (hi <= top)
+            sr[i] = si - sc
+
+    @njit_exact_vec
+    def _refit_band_given(s, h, d, t32, lo, top, sc, sr, take):  # pragma: no cover - compiled
+        """The first round's selection, on the evidence's own crossings (s, h, d)."""
+        for i in range(len(s)):
+            take[i] = (abs(d[i]) <= t32) & (h[i] >= lo) & (h[i] <= top)
+            sr[i] = s[i] - sc
+
+    @njit_exact_vec
+    def _refit_in_columns(sr, c32, take, inside):  # pragma: no cover - compiled
+        """``take`` kept where ``sr`` lies in one of the intervals ``c32`` (float32 bounds),
+        column by column (``inside``: scratch)."""
+        for i in range(len(sr)):
+            inside[i] = False
+        for q in range(c32.shape[0]):
+            c0 = c32[q, 0]
+            c1 = c32[q, 1]
+            for i in range(len(sr)):
+                inside[i] = inside[i] | ((sr[i] >= c0) & (sr[i] <= c1))
+        for i in range(len(sr)):
+            take[i] = take[i] & inside[i]
 
     @njit
     def refit_columns(
@@ -2252,28 +2270,27 @@ if HAVE_NUMBA:
         sigma = np.nan
         count = 0
         picked = np.empty(N, np.int64)  # the selected samples, ascending (no second pass)
+        # Which samples a round takes, in passes without branches (they vectorize): on the
+        # plane within the solid band, crossing it between the heights, inside a column.
+        sr = np.empty(N, np.float32)
+        take = np.empty(N, np.bool_)
+        inside = np.empty(N, np.bool_)
+        c32 = np.empty((cols.shape[0], 2), np.float32)
+        for q in range(cols.shape[0]):
+            c32[q, 0] = np.float32(cols[q, 0])
+            c32[q, 1] = np.float32(cols[q, 1])
         for it in range(iters):
-            count = 0
             if it:
-                # ``ray_crossings`` against the current plane, the crossing only where the
-                # distance is within the solid band.
+                # ``ray_crossings`` against the current plane.
                 pl = _plane32(vp, n, off, org, np.array([n[1], -n[0]]), ref)
-                for i in range(N):
-                    f_q = _distance32(pl, level[i, 0], level[i, 1])
-                    ok = False
-                    if abs(f_q) <= t32:
-                        _, crossed, si, hi = _crossing32(pl, level[i, 0], level[i, 1], level[i, 2])
-                        if crossed and hi >= lo and hi <= top:
-                            ok = _in_columns(si - sc, cols)
-                    picked[count] = i
-                    count += ok
+                _refit_band_crossed(level, pl, t32, lo, top, sc, sr, take)
             else:
-                for i in range(N):
-                    ok = abs(d[i]) <= t32 and h[i] >= lo and h[i] <= top
-                    if ok:
-                        ok = _in_columns(s[i] - sc, cols)
-                    picked[count] = i
-                    count += ok
+                _refit_band_given(s, h, d, t32, lo, top, sc, sr, take)
+            _refit_in_columns(sr, c32, take, inside)
+            count = 0
+            for i in range(N):
+                picked[count] = i
+                count += take[i]
             if count < 10:
                 return False, n, off, org, sigma, count
             ab = np.empty((count, 2))
