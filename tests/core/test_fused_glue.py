@@ -217,3 +217,38 @@ def test_plane_members_as_numpy_computes_them(n):
     assert np.array_equal(members, idx_keep[inliers])
     assert plane_cent.dtype == np.float32 and np.array_equal(plane_cent, cent[idx_keep[inliers]])
     assert float(ref) == float(np.median(refs[idx_keep[inliers]]))
+
+
+def test_pose_refit_as_numpy_computes_it(frames, monkeypatch):
+    """The compiled refit on the template's columns (branch-free selection passes) takes the
+    samples the numpy path takes, and fits the same plane, on every refit of the detector."""
+    import palletpose.core.pose as pose_mod
+
+    real = det_mod.refit_plane
+    calls = []
+
+    def both(ev, face, tmpl, s_center, t_solid, vp, h_lo, config, min_sigma=1e-4):
+        got = real(ev, face, tmpl, s_center, t_solid, vp, h_lo, config, min_sigma)
+        monkeypatch.setattr(_k, "HAVE_NUMBA", False)
+        try:
+            want = pose_mod.refit_plane(
+                ev, face, tmpl, s_center, t_solid, vp, h_lo, config, min_sigma
+            )
+        finally:
+            monkeypatch.setattr(_k, "HAVE_NUMBA", True)
+        calls.append((got, want))
+        return got
+
+    monkeypatch.setattr(det_mod, "refit_plane", both)
+    det = PalletDetector()
+    for f in frames:
+        det.detect(f.depth)
+    assert len(calls) >= 10
+    for got, want in calls:
+        assert (got is None) == (want is None)
+        if got is None:
+            continue
+        assert got.samples == want.samples
+        assert np.allclose(got.face.normal, want.face.normal, rtol=0, atol=1e-12)
+        assert abs(got.face.offset - want.face.offset) < 1e-12
+        assert abs(got.sigma_m - want.sigma_m) < 1e-12
