@@ -685,6 +685,64 @@ def test_lateral_sse_is_the_shift_by_shift_sum(seed):
     assert got.tobytes() == want.tobytes()
 
 
+def _lateral_offset_glue(s, h, solid, through, s_center, cols, h0, h1, search_m, fb):
+    """``pose.fit_lateral_offset``'s steps around its two kernels, in numpy (as they were
+    before the fused kernel)."""
+    d0 = 0.5 * (cols[0][0] + cols[0][1])
+    d1 = 0.5 * (cols[-1][0] + cols[-1][1])
+    s_lo = s_center + d0 - search_m
+    nbin = int(np.ceil((d1 - d0 + 2 * search_m) / fb))
+    S, B = K.fine_profile(s, h, solid, through, float(s_lo), nbin, h0, h1, fb)
+    n = S + B
+    p = np.divide(S, n, out=np.zeros(S.shape), where=n > 0)
+    centers = s_lo + (np.arange(nbin) + 0.5) * fb - s_center
+    edges = s_lo + np.arange(nbin + 1) * fb - s_center
+    shifts = np.arange(-search_m, search_m + 1e-9, 0.001)
+    sse = K.lateral_sse(p, np.sqrt(n), edges, centers, shifts, np.asarray(cols), d0, d1, fb)
+    i = int(np.argmin(sse))
+    off = float(shifts[i])
+    if 0 < i < len(shifts) - 1:
+        a, b, c = sse[i - 1], sse[i], sse[i + 1]
+        den = a - 2 * b + c
+        if den > 1e-12:
+            off += 0.001 * 0.5 * (a - c) / den
+    return off, float(np.sqrt(sse[i])), int(n.sum())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lateral_offset_is_its_numpy_glue(seed):
+    """The fused lateral fit gives the offset, rms and sample count of the numpy steps it
+    replaced, bit for bit, on a step profile with noise and on one with few samples."""
+    from palletpose.catalogue import get_pallet_type
+
+    rng = np.random.default_rng(seed)
+    name = ("epal", "gma_stringer", "iso_1200x1000")[seed % 3]
+    tmpl = get_pallet_type(name).faces["long" if seed % 2 else "short"]
+    cols = np.asarray(tmpl.columns, np.float64)
+    n_pts = 4000 if seed < 3 else 40
+    s_center = float(rng.uniform(-0.2, 0.2))
+    true_off = float(rng.uniform(-0.02, 0.02))
+    s = (s_center + rng.uniform(-tmpl.width / 2 - 0.05, tmpl.width / 2 + 0.05, n_pts)).astype(
+        np.float32
+    )
+    h = rng.uniform(0.0, tmpl.height, n_pts).astype(np.float32)
+    rel = s - s_center - true_off
+    on_col = np.zeros(n_pts, bool)
+    for a, b in cols:
+        on_col |= (rel >= a) & (rel <= b)
+    solid = np.where(on_col, 1.0, 0.0).astype(np.float32) * rng.uniform(0.7, 1, n_pts).astype(
+        np.float32
+    )
+    through = (1 - solid).astype(np.float32)
+    h0, h1 = 0.03, 0.09
+    shifts = np.arange(-0.025, 0.025 + 1e-9, 0.001)
+    got = K.lateral_offset(s, h, solid, through, s_center, cols, h0, h1, 0.025, shifts, 0.002)
+    want = _lateral_offset_glue(s, h, solid, through, s_center, cols, h0, h1, 0.025, 0.002)
+    assert (float(got[0]), float(got[1]), int(got[2])) == want
+    if seed < 3:
+        assert abs(want[0] - true_off) < 0.002  # the fit finds the shift (a real profile)
+
+
 def test_fine_profile_matches_numpy(monkeypatch):
     from palletpose.core import pose
     from palletpose.core.template import Evidence

@@ -86,6 +86,7 @@ __all__ = [
     "grid_integrals",
     "inlier_rms",
     "knn_mean_distances",
+    "lateral_offset",
     "lateral_sse",
     "lattice_above",
     "lattice_median",
@@ -497,6 +498,46 @@ if HAVE_NUMBA:
         for j in range(J):
             out[j] = acc[j] / max(wsum[j], 1e-9)
         return out
+
+    @njit
+    def lateral_offset(
+        s, h, solid, through, s_center, cols, h0, h1, search_m, shifts, fine_bin
+    ):  # pragma: no cover - compiled
+        """``pose.fit_lateral_offset`` after its pocket band (h0, h1) is set, for two or more
+        ``cols``: the fine profile, its misfit at each of ``shifts`` (``lateral_sse``), the
+        best shift refined on a parabola; (offset, residual rms, samples). numpy's steps as
+        it has them: elementwise in its order, the samples' count a pairwise sum."""
+        d0 = 0.5 * (cols[0, 0] + cols[0, 1])
+        d1 = 0.5 * (cols[cols.shape[0] - 1, 0] + cols[cols.shape[0] - 1, 1])
+        s_lo = s_center + d0 - search_m
+        nbin = int(np.ceil((d1 - d0 + 2 * search_m) / fine_bin))
+        S, B = fine_profile(s, h, solid, through, s_lo, nbin, h0, h1, fine_bin)
+        n = np.empty(nbin)
+        p = np.empty(nbin)
+        w = np.empty(nbin)
+        centers = np.empty(nbin)
+        edges = np.empty(nbin + 1)
+        for b in range(nbin):
+            n[b] = S[b] + B[b]
+            p[b] = S[b] / n[b] if n[b] > 0 else 0.0
+            w[b] = np.sqrt(n[b])
+            centers[b] = s_lo + (np.float64(b) + 0.5) * fine_bin - s_center
+        for b in range(nbin + 1):
+            edges[b] = s_lo + np.float64(b) * fine_bin - s_center
+        sse = lateral_sse(p, w, edges, centers, shifts, cols, d0, d1, fine_bin)
+        i = 0
+        for j in range(1, len(sse)):
+            if sse[j] < sse[i]:
+                i = j
+        off = shifts[i]
+        if 0 < i < len(shifts) - 1:
+            a = sse[i - 1]
+            bb = sse[i]
+            c = sse[i + 1]
+            den = a - 2 * bb + c
+            if den > 1e-12:
+                off += 0.001 * 0.5 * (a - c) / den
+        return off, np.sqrt(sse[i]), int(_numpy_sum(n))
 
     @njit_exact_vec
     def _overlap_row(e0, e1, shifts, a, z, row):  # pragma: no cover - compiled
@@ -3603,7 +3644,7 @@ if HAVE_NUMBA:
 else:  # keep the names importable; callers check HAVE_NUMBA first
     band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
-    ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
+    ray_crossings = lateral_sse = lateral_offset = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]

@@ -160,6 +160,20 @@ def _fine_profile(
     return p, n
 
 
+_SHIFTS: dict[float, F64] = {}
+
+
+def _shifts(search_m: float) -> F64:
+    """The lateral fit's trial shifts, 1 mm apart within ±``search_m`` (one array per value)."""
+    out = _SHIFTS.get(search_m)
+    if out is None:
+        if len(_SHIFTS) > 64:
+            _SHIFTS.clear()
+        out = _SHIFTS[search_m] = np.arange(-search_m, search_m + 1e-9, 0.001)
+        out.flags.writeable = False
+    return out
+
+
 def fit_lateral_offset(
     ev: Evidence,
     solid: NDArray,
@@ -180,6 +194,21 @@ def fit_lateral_offset(
     cols = tmpl.columns
     if len(cols) < 2:
         return 0.0, float("nan"), 0
+    if _k.HAVE_NUMBA and ev.s.dtype == np.float32 and ev.h.dtype == np.float32:
+        off, rms, n_prof = _k.lateral_offset(
+            ev.s,
+            ev.h,
+            solid,
+            through,
+            float(s_center),
+            np.asarray(cols, np.float64),
+            float(h0),
+            float(h1),
+            float(search_m),
+            _shifts(search_m),
+            FINE_BIN,
+        )
+        return float(off), float(rms), int(n_prof)
     # Interior domain: from the middle of the first column to the middle of the last.
     d0 = 0.5 * (cols[0][0] + cols[0][1])
     d1 = 0.5 * (cols[-1][0] + cols[-1][1])
@@ -189,7 +218,7 @@ def fit_lateral_offset(
     centers = s_lo + (np.arange(nbin) + 0.5) * FINE_BIN - s_center
     edges = s_lo + np.arange(nbin + 1) * FINE_BIN - s_center
     w = np.sqrt(n)
-    shifts = np.arange(-search_m, search_m + 1e-9, 0.001)
+    shifts = _shifts(search_m)
     # Within the pocket band the template is solid exactly on its columns: the expected solid
     # share of each bin is its overlap with the shifted columns.
     if _k.HAVE_NUMBA:
