@@ -1585,3 +1585,40 @@ def test_stable_order_is_numpys_stable_argsort():
     assert K.stable_order(cases[0])[0] and K.stable_order(cases[1])[0]
     for bad in (np.array([1.0, np.nan, 2.0]), np.array([1.0, np.inf, 2.0]), np.full(10, 3.0)):
         assert not K.stable_order(bad)[0]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_pose_axes_is_the_numpy_pose(seed):
+    """The compiled pose assembly (axes, centre, pockets, the yaw's arctan2 arguments) gives
+    the numpy steps' values bit for bit, on random floors, faces and viewing directions."""
+    from palletpose.core.band import LevelFrame
+    from palletpose.core.template import FaceFrame
+    from palletpose.geometry import cross3, yaw_deg_of
+
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        up = rng.normal([0, -1, 0], 0.1)
+        up /= np.linalg.norm(up)
+        f = np.array([0.0, 0.0, 1.0]) - up * up[2]
+        f /= np.linalg.norm(f)
+        lf = LevelFrame(f, cross3(up, f), up, float(rng.uniform(0.5, 2)))
+        n = rng.normal(size=2)
+        n /= np.linalg.norm(n)
+        face = FaceFrame(n, float(rng.normal()), rng.normal(size=2), float(rng.normal(0, 0.01)))
+        s_c, half_h = float(rng.normal()), float(rng.uniform(0.05, 0.1))
+        centers = rng.uniform(-0.5, 0.5, (int(rng.integers(0, 4)), 2))
+        forward = rng.normal([0, 0, 1], 0.1)
+        T, pockets, yy, yx = K.pose_axes(
+            face.normal, face.origin_ab, face.reference, s_c, half_h, lf.rows, lf.offset,
+            centers, forward,
+        )  # fmt: skip
+        x_l = np.array([-n[0], -n[1], 0.0])
+        z_l = np.array([0.0, 0.0, 1.0])
+        x, z = lf.dir_from_level(x_l), lf.dir_from_level(z_l)
+        y = lf.dir_from_level(cross3(z_l, x_l))
+        c = lf.from_level(face.point(s_c, half_h)[None])[0]
+        want_p = np.array([c + y * a + z * (b - half_h) for a, b in centers]).reshape(-1, 3)
+        for got, want in ((T[:3, 0], x), (T[:3, 1], y), (T[:3, 2], z), (T[:3, 3], c)):
+            assert got.tobytes() == want.tobytes()
+        assert pockets.tobytes() == want_p.tobytes()
+        assert float(np.degrees(np.arctan2(yy, yx))) == yaw_deg_of(x, z, forward)

@@ -102,6 +102,7 @@ __all__ = [
     "plane_span",
     "point_from_level",
     "polish_face",
+    "pose_axes",
     "quad_row_bounds",
     "rail_run",
     "rank_peaks",
@@ -3147,6 +3148,50 @@ if HAVE_NUMBA:
         r = np.dot(p, rows)
         return r[0, 0], r[0, 1], r[0, 2]
 
+    @njit_inline
+    def _cross3(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+        """``geometry.cross3`` of two 3-vectors given as floats (its products and order)."""
+        return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+    @njit
+    def pose_axes(n, origin, reference, s_c, half_h, rows, offset, pocket_centers, forward):
+        """``PalletDetector._pose``'s pose from the final face (level normal ``n``, ``origin``,
+        ``reference``) at lateral ``s_c``: T (4×4, pallet axes and the face centre ``half_h``
+        above the reference), the pockets' centres (``pocket_centers``: (s, h) in the face),
+        and the two arguments of the yaw's arctan2 (``geometry.yaw_deg_of`` about the floor
+        normal from ``forward``: numpy's arctan2 is not libm's, so the caller takes it). Level
+        directions to the input frame as numpy's products by ``rows`` (BLAS)."""
+        x_l = np.array([-n[0], -n[1], 0.0])
+        z_l = np.array([0.0, 0.0, 1.0])
+        y0, y1, y2 = _cross3(z_l[0], z_l[1], z_l[2], x_l[0], x_l[1], x_l[2])
+        y_l = np.array([y0, y1, y2])
+        s = s_c
+        c_l = np.array([origin[0] + n[1] * s, origin[1] + -n[0] * s, reference + half_h])
+        x = np.dot(x_l, rows)
+        y = np.dot(y_l, rows)
+        z = np.dot(z_l, rows)
+        c0, c1, c2 = point_from_level(c_l, rows, offset)
+        c = np.array([c0, c1, c2])
+        T = np.eye(4)
+        for k in range(3):
+            T[k, 0] = x[k]
+            T[k, 1] = y[k]
+            T[k, 2] = z[k]
+            T[k, 3] = c[k]
+        P = pocket_centers.shape[0]
+        pockets = np.empty((P, 3))
+        for j in range(P):
+            dh = pocket_centers[j, 1] - half_h
+            for k in range(3):
+                pockets[j, k] = c[k] + y[k] * pocket_centers[j, 0] + z[k] * dh
+        # signed_angle_about(forward, x, z): both projected onto the floor, about its normal.
+        nz = np.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
+        ax = z / (nz if nz > 0 else 1.0)
+        a = forward - ax * np.dot(forward, ax)
+        b = x - ax * np.dot(x, ax)
+        r0, r1, r2 = _cross3(a[0], a[1], a[2], b[0], b[1], b[2])
+        return T, pockets, np.dot(ax, np.array([r0, r1, r2])), np.dot(a, b)
+
     @njit
     def cluster_verdicts(
         order, bounds, extents, centroid, min_voxels, max_voxels, min_extent
@@ -3644,7 +3689,7 @@ if HAVE_NUMBA:
 else:  # keep the names importable; callers check HAVE_NUMBA first
     band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
-    ray_crossings = lateral_sse = lateral_offset = grid_integrals = rank_peaks = None  # type: ignore[assignment]
+    ray_crossings = lateral_sse = lateral_offset = pose_axes = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]

@@ -693,21 +693,37 @@ class PalletDetector:
                 {**info, "tolerance_m": cfg.width_gate.tolerance_m},
             )
         # Pose in level coordinates, then in the input frame.
-        n = f2.normal
-        x_l = np.array([-n[0], -n[1], 0.0])
-        z_l = np.array([0.0, 0.0, 1.0])
-        y_l = cross3(z_l, x_l)
-        c_l = f2.point(s_c, tmpl.height / 2)
-        x = lf.dir_from_level(x_l)
-        y = lf.dir_from_level(y_l)
-        z = lf.dir_from_level(z_l)
-        c = lf.from_level(c_l[None])[0]
-        T = np.eye(4)
-        T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, c
-        pockets = np.array(
-            [c + y * p.center[0] + z * (p.center[1] - tmpl.height / 2) for p in tmpl.pockets]
-        ).reshape(-1, 3)
-        yaw = yaw_deg_of(x, z, forward)
+        if _k.HAVE_NUMBA:
+            T, pockets, yaw_y, yaw_x = _k.pose_axes(
+                np.asarray(f2.normal, dtype=np.float64),
+                np.asarray(f2.origin_ab, dtype=np.float64),
+                float(f2.reference),
+                float(s_c),
+                tmpl.height / 2,
+                lf.rows,
+                float(lf.offset),
+                np.array([p.center for p in tmpl.pockets], dtype=np.float64).reshape(-1, 2),
+                np.asarray(forward, dtype=np.float64),
+            )
+            # yaw_deg_of's arctan2 and degrees (numpy's, which libm's do not always equal)
+            yaw = float(np.degrees(np.arctan2(yaw_y, yaw_x)))
+            x, z, c = T[:3, 0].copy(), T[:3, 2].copy(), T[:3, 3].copy()
+        else:
+            n = f2.normal
+            x_l = np.array([-n[0], -n[1], 0.0])
+            z_l = np.array([0.0, 0.0, 1.0])
+            y_l = cross3(z_l, x_l)
+            c_l = f2.point(s_c, tmpl.height / 2)
+            x = lf.dir_from_level(x_l)
+            y = lf.dir_from_level(y_l)
+            z = lf.dir_from_level(z_l)
+            c = lf.from_level(c_l[None])[0]
+            T = np.eye(4)
+            T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, c
+            pockets = np.array(
+                [c + y * p.center[0] + z * (p.center[1] - tmpl.height / 2) for p in tmpl.pockets]
+            ).reshape(-1, 3)
+            yaw = yaw_deg_of(x, z, forward)
         det = Detection(
             pallet_type=tmpl.pallet_type,
             face=tmpl.face,
