@@ -1622,3 +1622,34 @@ def test_pose_axes_is_the_numpy_pose(seed):
             assert got.tobytes() == want.tobytes()
         assert pockets.tobytes() == want_p.tobytes()
         assert float(np.degrees(np.arctan2(yy, yx))) == yaw_deg_of(x, z, forward)
+
+
+def test_face_planes_each_is_one_search_after_another():
+    """The batched face search gives, candidate by candidate, the planes and notes of
+    ``fit_face_planes`` called in turn with the same generator, and leaves the generator where
+    those calls leave it."""
+    from palletpose.config import FaceConfig
+    from palletpose.core.face_plane import fit_face_planes, fit_face_planes_each
+
+    cfg = FaceConfig()
+    rng = np.random.default_rng(11)
+    levels, rngs = [], []
+    for n in (300, 5, 120, 0, 800, 40):  # faces, too few voxels, an empty candidate, a row
+        a = rng.uniform(-1, 1, n)
+        lv = np.column_stack([a, 2.0 + 0.1 * a + rng.normal(0, 0.005, n), rng.uniform(0, 0.1, n)])
+        if n == 800:
+            lv[400:, 1] += 0.4  # a second face behind the first
+        levels.append(lv.astype(np.float32))
+        rngs.append(np.hypot(lv[:, 0], lv[:, 1]).astype(np.float32))
+    vp = np.array([0.0, 0.0])
+    g1, g2 = np.random.default_rng(3), np.random.default_rng(3)
+    batch = fit_face_planes_each(levels, rngs, vp, cfg, g1)
+    each = [fit_face_planes(lv, r, vp, cfg, g2) for lv, r in zip(levels, rngs, strict=True)]
+    assert len(batch) == len(each) and sum(len(p) for p, _ in batch) >= 4
+    for (pb, nb), (pe, ne) in zip(batch, each, strict=True):
+        assert nb == ne
+        assert len(pb) == len(pe)
+        for a, b in zip(pb, pe, strict=True):
+            assert a.normal.tobytes() == b.normal.tobytes() and a.offset == b.offset
+            assert np.array_equal(a.inliers, b.inliers) and a.view_angle_deg == b.view_angle_deg
+    assert g1.bit_generator.state == g2.bit_generator.state

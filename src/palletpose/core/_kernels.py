@@ -65,6 +65,7 @@ __all__ = [
     "evidence_grid",
     "face_line_ransac",
     "face_planes",
+    "face_planes_each",
     "face_roi",
     "face_shares",
     "face_thresholds",
@@ -2220,6 +2221,71 @@ if HAVE_NUMBA:
             kinds[:n_notes],
             values[:n_notes],
         )
+
+    @njit
+    def face_planes_each(
+        level,
+        rng,
+        bounds,
+        generator,
+        inlier_m,
+        quad,
+        t_max,
+        max_planes,
+        iterations,
+        vp,
+        cos_gate,
+        min_len,
+        min_inliers,
+        min_span,
+        max_angle,
+    ):  # pragma: no cover - compiled
+        """``face_planes`` on each candidate in turn, rows ``bounds[c]:bounds[c + 1]`` of
+        ``level`` and ``rng``, drawing from ``generator`` in that order (one call a frame: a
+        Generator argument costs numba a Python-level typing on every call). Returns the
+        planes (normals, offsets, angles), their inliers (indices into their candidate's
+        rows) flat with per-plane bounds, the notes (kinds, values), and each candidate's
+        plane and note counts."""
+        C = len(bounds) - 1
+        P = max_planes
+        normals = np.empty((C * P, 2))
+        offsets = np.empty(C * P)
+        angles = np.empty(C * P)
+        flat = np.empty(max(bounds[C], 1), np.int64)
+        fb = np.zeros(C * P + 1, np.int64)
+        kinds = np.empty(C * (P + 1), np.int64)
+        values = np.empty(C * (P + 1))
+        n_planes = np.zeros(C, np.int64)
+        n_notes = np.zeros(C, np.int64)
+        k = 0
+        m = 0
+        for c in range(C):
+            lo, hi = bounds[c], bounds[c + 1]
+            nr, of, an, fl, bd, kd, vl = face_planes(
+                level[lo:hi], rng[lo:hi], generator, inlier_m, quad, t_max, max_planes,
+                iterations, vp, cos_gate, min_len, min_inliers, min_span, max_angle,
+            )  # fmt: skip
+            for q in range(len(of)):
+                normals[k, 0] = nr[q, 0]
+                normals[k, 1] = nr[q, 1]
+                offsets[k] = of[q]
+                angles[k] = an[q]
+                b = fb[k]
+                for t in range(bd[q], bd[q + 1]):
+                    flat[b] = fl[t]
+                    b += 1
+                fb[k + 1] = b
+                k += 1
+            for q in range(len(kd)):
+                kinds[m] = kd[q]
+                values[m] = vl[q]
+                m += 1
+            n_planes[c] = len(of)
+            n_notes[c] = len(kd)
+        return (
+            normals[:k], offsets[:k], angles[:k], flat[: fb[k]], fb[: k + 1], kinds[:m],
+            values[:m], n_planes, n_notes,
+        )  # fmt: skip
 
     @njit
     def face_thresholds(rng, missing, inlier_m, quad, t_max):  # pragma: no cover - compiled

@@ -26,7 +26,7 @@ from palletpose.core.face_plane import (
     FACE_FIT_MAX_H,
     FacePlane,
     face_threshold,
-    fit_face_planes,
+    fit_face_planes_each,
     fit_line_lsq,
 )
 from palletpose.core.floor import (
@@ -263,12 +263,17 @@ class PalletDetector:
         detections: list[Detection] = []
         rng = fresh_generator(cfg.face.seed, "face")
         vp_ab32 = vp_level[:2].astype(np.float32)
-        for cl in clusters:
-            with timer.stage("outliers"):
-                cent, refs, idx_keep, face_cent, face_rng = _face_voxels(vox, cl, cfg, vp_ab32)
+        with timer.stage("outliers"):
+            voxel_sets = [_face_voxels(vox, cl, cfg, vp_ab32) for cl in clusters]
+        with timer.stage("face_ransac"):
+            # Every candidate's search in turn from the one generator (one compiled call).
+            fits = fit_face_planes_each(
+                [v[3] for v in voxel_sets], [v[4] for v in voxel_sets], vp_level[:2], cfg.face, rng
+            )
+        for cl, (cent, refs, idx_keep, _, _), (planes, notes) in zip(
+            clusters, voxel_sets, fits, strict=True
+        ):
             center = _Centre(lf, lambda cent=cent: _voxel_mean(cent))
-            with timer.stage("face_ransac"):
-                planes, notes = fit_face_planes(face_cent, face_rng, vp_level[:2], cfg.face, rng)
             for reason, value, thr in notes:
                 rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center()))
             in_cluster: list[Detection] = []

@@ -10,6 +10,7 @@ above do not pull the line.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,14 @@ from numpy.typing import NDArray
 from palletpose.config import FaceConfig
 from palletpose.core import _kernels as _k
 
-__all__ = ["FACE_FIT_MAX_H", "FacePlane", "face_threshold", "fit_face_planes", "fit_line_lsq"]
+__all__ = [
+    "FACE_FIT_MAX_H",
+    "FacePlane",
+    "face_threshold",
+    "fit_face_planes",
+    "fit_face_planes_each",
+    "fit_line_lsq",
+]
 
 FACE_FIT_MAX_H = 0.11  # m above the reference: below every catalogue deck (GMA stringer 0.105)
 
@@ -161,6 +169,80 @@ def fit_face_planes(
     return planes, notes
 
 
+def fit_face_planes_each(
+    levels: Sequence[NDArray],
+    rngs: Sequence[NDArray],
+    viewpoint_ab: F64,
+    config: FaceConfig,
+    generator: np.random.Generator,
+    min_span_m: float = 0.2,
+) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
+    """:func:`fit_face_planes` on each candidate in turn (``levels[i]``, ``rngs[i]``), drawing
+    from ``generator`` in that order: the same planes and notes, in one compiled call where
+    numba is (per call, numba types a Generator argument in Python)."""
+    compiled = _k.HAVE_NUMBA and all(
+        lv.dtype == np.float32 and np.asarray(r).dtype == np.float32
+        for lv, r in zip(levels, rngs, strict=True)
+    )
+    if not compiled or not levels:
+        return [
+            fit_face_planes(lv, r, viewpoint_ab, config, generator, min_span_m)
+            for lv, r in zip(levels, rngs, strict=True)
+        ]
+    min_len = min(0.1, 0.5 * min_span_m)
+    sizes = [len(lv) for lv in levels]
+    bounds = np.zeros(len(levels) + 1, np.int64)
+    np.cumsum(sizes, out=bounds[1:])
+    normals, offsets, angles, flat, fb, kinds, values, n_planes, n_notes = _k.face_planes_each(
+        np.ascontiguousarray(np.concatenate(levels)),
+        np.ascontiguousarray(np.concatenate(rngs)),
+        bounds,
+        generator,
+        float(config.inlier_m),
+        float(config.inlier_quadratic),
+        float(config.inlier_max_m),
+        config.max_planes,
+        config.iterations,
+        np.asarray(viewpoint_ab, dtype=np.float64),
+        float(np.cos(np.radians(config.max_angle_deg))),
+        min_len,
+        config.min_inliers,
+        float(min_span_m),
+        float(config.max_angle_deg),
+    )
+    thresholds = _note_thresholds(config, min_span_m)
+    fb_l = fb.tolist()
+    offsets_l, angles_l = offsets.tolist(), angles.tolist()
+    kinds_l, values_l = kinds.tolist(), values.tolist()
+    out = []
+    k = m = 0
+    for np_c, nn_c in zip(n_planes.tolist(), n_notes.tolist(), strict=True):
+        planes = [
+            FacePlane(normals[q].copy(), offsets_l[q], flat[fb_l[q] : fb_l[q + 1]], angles_l[q])
+            for q in range(k, k + np_c)
+        ]
+        notes = [
+            (_NOTES[kinds_l[q]], float(values_l[q]), thresholds[kinds_l[q]])
+            for q in range(m, m + nn_c)
+        ]
+        out.append((planes, notes))
+        k += np_c
+        m += nn_c
+    return out
+
+
+def _note_thresholds(config: FaceConfig, min_span_m: float) -> tuple:
+    """The threshold reported with each note kind (``_NOTES``)."""
+    return (
+        config.min_inliers,
+        0.1,
+        config.max_angle_deg,
+        config.min_inliers,
+        config.max_angle_deg,
+        min_span_m,
+    )
+
+
 def _fit_compiled(
     level: NDArray,
     rng: NDArray,
@@ -192,14 +274,7 @@ def _fit_compiled(
         FacePlane(normals[k].copy(), float(offsets[k]), flat[b[k] : b[k + 1]], float(angles[k]))
         for k in range(len(offsets))
     ]
-    thresholds = (
-        config.min_inliers,
-        0.1,
-        config.max_angle_deg,
-        config.min_inliers,
-        config.max_angle_deg,
-        min_span_m,
-    )
+    thresholds = _note_thresholds(config, min_span_m)
     pairs = zip(kinds.tolist(), values.tolist(), strict=True)
     notes = [(_NOTES[k], float(v), thresholds[k]) for k, v in pairs]
     return planes, notes
