@@ -12,18 +12,20 @@ By stage: points ``count_valid``, ``lattice_above``, ``lattice_median``; floor
 ``floor_noise_about``; band ``band_select`` (rows out of the band's reach skipped),
 ``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
 ``cluster_cells``; outliers ``face_voxels`` (``sor_keep_low``, ``knn_mean_distances``); face
-RANSAC ``face_planes`` (``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``,
-``face_voxel_span``; evidence ``face_roi`` (``quad_row_bounds``), ``gather_crossings`` (with
-the samples' thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``),
+RANSAC ``face_planes_each`` (every candidate in one call: ``face_planes``,
+``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``, ``face_voxel_span``;
+evidence ``face_roi`` (``quad_row_bounds``), ``gather_crossings`` (with the samples'
+thresholds; ``face_thresholds`` on their own), ``polish_face`` (``em_face_line``),
 ``ray_crossings``, ``evidence_grid``, ``widest_opening``, ``widest_band_gap``; template
 ``grid_integrals``, ``score_templates`` (``template_scores``, ``rank_peaks``),
 ``check_parts`` (``part_integrals``), ``clean_states``, ``generic_runs``, ``rail_run``, and
 the one-off (generic) templates' ``template_maps_of`` and ``map_rects``; pose
-``refit_columns``, ``classify_weights``, ``lateral_sse``, ``fine_profile``, ``outer_edge``,
-``face_shares``; and ``median``, ``median_at`` (a quickselect with branch-free partitions,
-from 256 values between two pivots of a sample, which every kernel's median uses) and
-``column_means32`` (rejection centres). Sums that must match numpy's follow its order
-(pairwise along a contiguous axis, row by row along axis 0).
+``refit_columns``, ``classify_weights``, ``lateral_offset`` (``lateral_sse``),
+``pose_axes``, ``fine_profile``, ``outer_edge``, ``face_shares``; and ``median``,
+``median_at`` (a quickselect with branch-free partitions, from 256 values between two pivots
+of a sample, which every kernel's median uses) and ``column_means32`` (rejection centres).
+Sums that must match numpy's follow its order (pairwise along a contiguous axis, row by row
+along axis 0).
 
 The hottest per-sample loops are written to vectorize (``njit_exact_vec``, ``njit_vec``):
 branch-free, over contiguous arrays, and without numba's division check (which alone keeps a
@@ -3755,7 +3757,8 @@ if HAVE_NUMBA:
 else:  # keep the names importable; callers check HAVE_NUMBA first
     band_select = msac_costs = gather_crossings = None  # type: ignore[assignment]
     refine_floor = template_scores = em_face_line = None  # type: ignore[assignment]
-    ray_crossings = lateral_sse = lateral_offset = pose_axes = grid_integrals = rank_peaks = None  # type: ignore[assignment]
+    ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
+    lateral_offset = pose_axes = face_planes_each = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]

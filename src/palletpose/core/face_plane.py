@@ -106,7 +106,8 @@ def fit_face_planes(
     """
     min_len = min(0.1, 0.5 * min_span_m)
     if _k.HAVE_NUMBA and level.dtype == np.float32 and np.asarray(rng).dtype == np.float32:
-        return _fit_compiled(level, rng, viewpoint_ab, config, generator, min_span_m, min_len)
+        # The compiled search (every round in one call), as for a batch of one.
+        return fit_face_planes_each([level], [rng], viewpoint_ab, config, generator, min_span_m)[0]
     ab_all = np.asarray(level[:, :2], dtype=np.float64)
     thresh_all = face_threshold(rng, config)
     remaining = np.arange(len(ab_all))
@@ -241,43 +242,6 @@ def _note_thresholds(config: FaceConfig, min_span_m: float) -> tuple:
         config.max_angle_deg,
         min_span_m,
     )
-
-
-def _fit_compiled(
-    level: NDArray,
-    rng: NDArray,
-    viewpoint_ab: F64,
-    config: FaceConfig,
-    generator: np.random.Generator,
-    min_span_m: float,
-    min_len: float,
-) -> tuple[list[FacePlane], list[tuple[str, float, float]]]:
-    """:func:`fit_face_planes` with every round in one compiled call."""
-    normals, offsets, angles, flat, bounds, kinds, values = _k.face_planes(
-        np.ascontiguousarray(level),
-        np.ascontiguousarray(rng),
-        generator,
-        float(config.inlier_m),
-        float(config.inlier_quadratic),
-        float(config.inlier_max_m),
-        config.max_planes,
-        config.iterations,
-        np.asarray(viewpoint_ab, dtype=np.float64),
-        float(np.cos(np.radians(config.max_angle_deg))),
-        min_len,
-        config.min_inliers,
-        float(min_span_m),
-        float(config.max_angle_deg),
-    )
-    b = bounds.tolist()
-    planes = [
-        FacePlane(normals[k].copy(), float(offsets[k]), flat[b[k] : b[k + 1]], float(angles[k]))
-        for k in range(len(offsets))
-    ]
-    thresholds = _note_thresholds(config, min_span_m)
-    pairs = zip(kinds.tolist(), values.tolist(), strict=True)
-    notes = [(_NOTES[k], float(v), thresholds[k]) for k, v in pairs]
-    return planes, notes
 
 
 def _span_and_view_angle(
