@@ -685,35 +685,14 @@ def test_lateral_sse_is_the_shift_by_shift_sum(seed):
     assert got.tobytes() == want.tobytes()
 
 
-def _lateral_offset_glue(s, h, solid, through, s_center, cols, h0, h1, search_m, fb):
-    """``pose.fit_lateral_offset``'s steps around its two kernels, in numpy (as they were
-    before the fused kernel)."""
-    d0 = 0.5 * (cols[0][0] + cols[0][1])
-    d1 = 0.5 * (cols[-1][0] + cols[-1][1])
-    s_lo = s_center + d0 - search_m
-    nbin = int(np.ceil((d1 - d0 + 2 * search_m) / fb))
-    S, B = K.fine_profile(s, h, solid, through, float(s_lo), nbin, h0, h1, fb)
-    n = S + B
-    p = np.divide(S, n, out=np.zeros(S.shape), where=n > 0)
-    centers = s_lo + (np.arange(nbin) + 0.5) * fb - s_center
-    edges = s_lo + np.arange(nbin + 1) * fb - s_center
-    shifts = np.arange(-search_m, search_m + 1e-9, 0.001)
-    sse = K.lateral_sse(p, np.sqrt(n), edges, centers, shifts, np.asarray(cols), d0, d1, fb)
-    i = int(np.argmin(sse))
-    off = float(shifts[i])
-    if 0 < i < len(shifts) - 1:
-        a, b, c = sse[i - 1], sse[i], sse[i + 1]
-        den = a - 2 * b + c
-        if den > 1e-12:
-            off += 0.001 * 0.5 * (a - c) / den
-    return off, float(np.sqrt(sse[i])), int(n.sum())
-
-
 @pytest.mark.parametrize("seed", range(4))
-def test_lateral_offset_is_its_numpy_glue(seed):
-    """The fused lateral fit gives the offset, rms and sample count of the numpy steps it
-    replaced, bit for bit, on a step profile with noise and on one with few samples."""
+def test_lateral_offset_is_the_numpy_fit(seed, monkeypatch):
+    """The fused lateral fit gives the numpy path's offset and rms (its misfit summed in
+    another order: within 1e-12) and sample count, on a step profile with noise and on one
+    with few samples; and on a real profile it finds the true shift."""
     from palletpose.catalogue import get_pallet_type
+    from palletpose.core import pose
+    from palletpose.core.template import Evidence
 
     rng = np.random.default_rng(seed)
     name = ("epal", "gma_stringer", "iso_1200x1000")[seed % 3]
@@ -734,13 +713,16 @@ def test_lateral_offset_is_its_numpy_glue(seed):
         np.float32
     )
     through = (1 - solid).astype(np.float32)
-    h0, h1 = 0.03, 0.09
-    shifts = np.arange(-0.025, 0.025 + 1e-9, 0.001)
-    got = K.lateral_offset(s, h, solid, through, s_center, cols, h0, h1, 0.025, shifts, 0.002)
-    want = _lateral_offset_glue(s, h, solid, through, s_center, cols, h0, h1, 0.025, 0.002)
-    assert (float(got[0]), float(got[1]), int(got[2])) == want
+    zeros = np.zeros(n_pts, np.float32)
+    ev = Evidence(s, h, zeros, zeros, np.zeros((n_pts, 3), np.float32))
+    got = pose.fit_lateral_offset(ev, solid, through, tmpl, s_center)
+    monkeypatch.setattr(K, "HAVE_NUMBA", False)
+    want = pose.fit_lateral_offset(ev, solid, through, tmpl, s_center)
+    monkeypatch.setattr(K, "HAVE_NUMBA", True)
+    assert abs(got[0] - want[0]) < 1e-12 and abs(got[1] - want[1]) < 1e-12
+    assert got[2] == want[2] and got[2] > 0
     if seed < 3:
-        assert abs(want[0] - true_off) < 0.002  # the fit finds the shift (a real profile)
+        assert abs(got[0] - true_off) < 0.002  # the fit finds the shift (a real profile)
 
 
 def test_fine_profile_matches_numpy(monkeypatch):

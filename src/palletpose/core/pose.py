@@ -220,20 +220,16 @@ def fit_lateral_offset(
     w = np.sqrt(n)
     shifts = _shifts(search_m)
     # Within the pocket band the template is solid exactly on its columns: the expected solid
-    # share of each bin is its overlap with the shifted columns.
-    if _k.HAVE_NUMBA:
-        cols_arr = np.asarray(cols, np.float64)
-        sse = _k.lateral_sse(p, w, edges, centers, shifts, cols_arr, d0, d1, FINE_BIN)
-    else:  # all shifts at once
-        e0 = edges[:-1][None, :] - shifts[:, None]
-        e1 = edges[1:][None, :] - shifts[:, None]
-        tau = np.zeros_like(e0)
-        for a, b in cols:
-            tau += np.clip(np.minimum(e1, b) - np.maximum(e0, a), 0.0, None)
-        tau /= FINE_BIN
-        c = centers[None, :] - shifts[:, None]
-        ww = w[None, :] * ((c >= d0) & (c <= d1))
-        sse = np.sum(ww * (p[None, :] - tau) ** 2, axis=1) / np.maximum(ww.sum(axis=1), 1e-9)
+    # share of each bin is its overlap with the shifted columns (all shifts at once).
+    e0 = edges[:-1][None, :] - shifts[:, None]
+    e1 = edges[1:][None, :] - shifts[:, None]
+    tau = np.zeros_like(e0)
+    for a, b in cols:
+        tau += np.clip(np.minimum(e1, b) - np.maximum(e0, a), 0.0, None)
+    tau /= FINE_BIN
+    c = centers[None, :] - shifts[:, None]
+    ww = w[None, :] * ((c >= d0) & (c <= d1))
+    sse = np.sum(ww * (p[None, :] - tau) ** 2, axis=1) / np.maximum(ww.sum(axis=1), 1e-9)
     i = int(np.argmin(sse))
     off = float(shifts[i])
     if 0 < i < len(shifts) - 1:
