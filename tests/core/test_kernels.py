@@ -1569,6 +1569,24 @@ def test_stable_order_is_numpys_stable_argsort():
         assert not K.stable_order(bad)[0]
 
 
+def test_radix_order_is_numpys_stable_argsort():
+    # Voxel keys as a band gives them (many ties, up to 2**21), wider keys (three and six
+    # digit passes), a single key, none, all equal.
+    rng = np.random.default_rng(12)
+    cases = [
+        rng.integers(0, 1_400_000, 6000),
+        rng.integers(0, 40, 3000),
+        rng.integers(0, 2**33, 500),
+        rng.integers(0, 2**62, 500),
+        np.array([7]),
+        np.empty(0, np.int64),
+        np.full(100, 5),
+    ]
+    for key in cases:
+        key = key.astype(np.int64)
+        assert np.array_equal(K.radix_order(key), np.argsort(key, kind="stable"))
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_pose_axes_is_the_numpy_pose(seed):
     """The compiled pose assembly (axes, centre, pockets, the yaw's arctan2 arguments) gives

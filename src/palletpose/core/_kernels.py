@@ -10,7 +10,7 @@ By stage: points ``count_valid``, ``lattice_above``, ``lattice_median``; floor
 ``floor_hypotheses``, ``msac_costs``, ``floor_lowest``, ``floor_seeds``,
 ``floor_refine_pick`` (``refine_floor``, ``floor_scores``, ``floor_final_noise``),
 ``floor_noise_about``; band ``band_select`` (rows out of the band's reach skipped),
-``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``voxel_reduce``; clusters
+``band_keep``, ``band_compact``; voxels ``voxel_keys``, ``radix_order``, ``voxel_reduce``; clusters
 ``cluster_cells``; outliers ``face_voxels`` (``sor_keep_low``, ``knn_mean_distances``); face
 RANSAC ``face_planes_each`` (every candidate in one call: ``face_planes``,
 ``face_line_ransac``, ``msac_costs``); pre-checks ``column_means``, ``face_voxel_span``;
@@ -107,6 +107,7 @@ __all__ = [
     "polish_face",
     "pose_axes",
     "quad_row_bounds",
+    "radix_order",
     "rail_run",
     "rank_peaks",
     "ray_crossings",
@@ -3567,6 +3568,46 @@ if HAVE_NUMBA:
         return order, bounds, extent
 
     @njit
+    def radix_order(key):  # pragma: no cover - compiled
+        """``np.argsort(key, kind="stable")`` of non-negative integer keys: an LSD radix sort
+        by 11-bit digits (two passes for keys below 2**22: the voxel keys of a band), all the
+        digits' histograms counted in one read of the keys. Twice numpy's sort here."""
+        N = key.shape[0]
+        kmax = 0
+        for i in range(N):
+            kmax = max(kmax, key[i])
+        B = 11
+        R = 1 << B
+        mask = R - 1
+        P = 1
+        while (kmax >> (B * P)) > 0:
+            P += 1
+        cnt = np.zeros((P, R + 1), np.int64)
+        for i in range(N):
+            k = key[i]
+            for p in range(P):
+                cnt[p, ((k >> (B * p)) & mask) + 1] += 1
+        for p in range(P):
+            for b in range(R):
+                cnt[p, b + 1] += cnt[p, b]
+        perm = np.empty(N, np.int64)
+        tmp = np.empty(N, np.int64)
+        for i in range(N):
+            d = key[i] & mask
+            j = cnt[0, d]
+            perm[j] = i
+            cnt[0, d] = j + 1
+        for p in range(1, P):
+            for i in range(N):
+                v = perm[i]
+                d = (key[v] >> (B * p)) & mask
+                j = cnt[p, d]
+                tmp[j] = v
+                cnt[p, d] = j + 1
+            perm, tmp = tmp, perm
+        return perm
+
+    @njit
     def voxel_reduce(q, key, perm, reference):  # pragma: no cover - compiled
         """Voxels in key order (``perm`` sorts ``key``): point counts, centroids (float64
         sums in point order, as ``np.bincount``), each point's voxel, and each voxel's
@@ -3767,7 +3808,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]
-    median = median_at = voxel_keys = voxel_reduce = None  # type: ignore[assignment]
+    median = median_at = voxel_keys = voxel_reduce = radix_order = None  # type: ignore[assignment]
     quad_row_bounds = band_keep = band_compact = lattice_median = None  # type: ignore[assignment]
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
     plane_span = fringe_share = body_share = inlier_rms = None  # type: ignore[assignment]

@@ -244,9 +244,8 @@ def voxelize(band: BandPoints, config: ClusterConfig) -> VoxelSet:
     if _k.HAVE_NUMBA and q.dtype == np.float32 and band.reference.dtype == np.float32:
         q = np.ascontiguousarray(q)
         key = _k.voxel_keys(q, np.float32(config.voxel_m))
-        # numpy's sort: several times numba's here; any order of equal keys gives the same
-        # voxels.
-        cent, count, inv, ref = _k.voxel_reduce(q, key, np.argsort(key), band.reference)
+        # Any order of equal keys gives the same voxels (sums in point order).
+        cent, count, inv, ref = _k.voxel_reduce(q, key, _k.radix_order(key), band.reference)
         return VoxelSet(cent, count, inv, ref)
     ijk = np.floor(q / np.float32(config.voxel_m)).astype(np.int64)
     ijk -= ijk.min(axis=0)
