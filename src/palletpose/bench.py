@@ -56,6 +56,7 @@ __all__ = [
     "DEFAULT_STREAM_SAMPLE",
     "FLAT_RSS_TOLERANCE_MB",
     "NO_NUMBA_ENV",
+    "OPEN3D_MISSING_STAGES",
     "PRESETS",
     "STAGES",
     "TARGETS",
@@ -71,6 +72,7 @@ __all__ = [
     "measure_python_peak",
     "measure_startup",
     "median_of_runs",
+    "numpy_stage_times",
     "pin_cpu",
     "prepare_frames",
     "reset_peak_rss",
@@ -99,6 +101,8 @@ STAGES = (
 )
 # The stages the Open3D reference also has: the like-for-like part of the comparison.
 COMMON_STAGES = STAGES[:7]
+# The stages with no Open3D operation: numpy's time for them completes the reference.
+OPEN3D_MISSING_STAGES = STAGES[7:]
 DEFAULT_FRAMES = 200
 DEFAULT_STREAM_SAMPLE = 500
 # RSS may move by allocator noise (arenas, page reuse); a leak of even 1 KB per call shows
@@ -646,6 +650,34 @@ def load_open3d_reference(path: str | Path | None = None) -> tuple[ModuleType | 
     return module, ""
 
 
+def numpy_stage_times(
+    frames: Sequence[DepthFrame],
+    config: DetectorConfig | None = None,
+    stages: Sequence[str] = OPEN3D_MISSING_STAGES,
+    *,
+    warmup: int = 3,
+) -> list[float]:
+    """Per frame, the summed time (ms) of ``stages`` in the detector's pure-numpy path (the
+    compiled kernels switched off for the call): what the stages Open3D has no operation
+    for cost in a pipeline written with Open3D and numpy (:func:`run_open3d`'s
+    ``completed`` figures)."""
+    from palletpose.core import _kernels
+
+    was = _kernels.HAVE_NUMBA
+    _kernels.HAVE_NUMBA = False  # read at call time by every stage
+    try:
+        detector = PalletDetector(config or DetectorConfig())
+        for f in frames[: max(0, warmup)]:
+            detector.detect(f)
+        out = []
+        for f in frames:
+            t = detector.detect(f).timings_ms
+            out.append(float(sum(t.get(s, 0.0) for s in stages)))
+        return out
+    finally:
+        _kernels.HAVE_NUMBA = was
+
+
 def run_open3d(
     frames: FrameSet,
     config: DetectorConfig | None = None,
@@ -653,10 +685,16 @@ def run_open3d(
     warmup: int = 3,
     variants: Sequence[str] = ("matched", "plain"),
     reference: str | Path | None = None,
+    extra_ms: Sequence[float] | None = None,
 ) -> dict:
     """Time the Open3D reference on the same frames, per variant (``matched``: the
     detector's stride and floor sample; ``plain``: full resolution). ``available: False``
-    with the reason and the install command when open3d or the reference is missing."""
+    with the reason and the install command when open3d or the reference is missing.
+
+    ``extra_ms`` (one value per frame, :func:`numpy_stage_times`): the reference stops
+    before the stages Open3D has no operation for; each variant's ``completed`` wall times
+    add those stages' numpy times frame by frame: the whole pipeline written with Open3D's
+    operations and numpy."""
     module, why = load_open3d_reference(reference)
     if module is None:
         return {"available": False, "reason": why}
@@ -694,6 +732,16 @@ def run_open3d(
             "timings_ms": timings,
             "work_mean": {k: round(float(np.mean(v)), 2) for k, v in work.items()},
         }
+        if extra_ms is not None:
+            if len(extra_ms) != len(wall):
+                raise ValueError(
+                    f"run_open3d: extra_ms has {len(extra_ms)} values for {len(wall)} frames"
+                )
+            out["variants"][variant]["completed"] = {
+                "stages_added": list(OPEN3D_MISSING_STAGES),
+                "added_ms": stats(list(extra_ms)),
+                "wall": stats([w + x for w, x in zip(wall, extra_ms, strict=True)]),
+            }
     return out
 
 
@@ -707,10 +755,14 @@ def _compare(o3d: dict, timings: dict) -> None:
         v["ratio"] = round(pp / ref, 4) if ref > 0 else float("nan")
         v["speedup"] = round(ref / pp, 3) if pp > 0 else float("nan")
         v["speedup_common_stages"] = round(ref / common, 3) if common > 0 else float("nan")
+        if "completed" in v:
+            full = v["completed"]["wall"]["median"]
+            v["speedup_completed"] = round(full / pp, 3) if pp > 0 else float("nan")
     head = o3d["variants"].get("matched") or next(iter(o3d["variants"].values()))
     o3d["timings_ms"] = head["timings_ms"]
-    for k in ("ratio", "speedup", "speedup_common_stages"):
-        o3d[k] = head[k]
+    for k in ("ratio", "speedup", "speedup_common_stages", "speedup_completed"):
+        if k in head:
+            o3d[k] = head[k]
 
 
 # ------------------------------------------------------------------------ targets
@@ -959,7 +1011,11 @@ def run_preset(
         report["streaming"] = stream(detector, dfs, stream_calls, progress=progress)
     if open3d:
         _say(progress, f"{preset}: Open3D reference on the same {len(dfs)} frames")
-        o3d = run_open3d(fs, cfg, variants=open3d_variants)
+        extra = None
+        if load_open3d_reference()[0] is not None:
+            _say(progress, f"{preset}: the stages Open3D lacks, in numpy, on the same frames")
+            extra = numpy_stage_times(dfs, cfg)
+        o3d = run_open3d(fs, cfg, variants=open3d_variants, extra_ms=extra)
         if o3d.get("available"):
             _compare(o3d, timings)
         report["open3d"] = o3d
@@ -1113,6 +1169,14 @@ def format_markdown(report: dict[str, Any]) -> str:
                 f"the whole call, {_f(ov['speedup_common_stages'], 2)}× on the common stages; "
                 f"mean work per frame {ov['work_mean']}.",
             ]
+            if "completed" in ov:
+                c = ov["completed"]
+                lines[-1] += (
+                    f" Completed with the numpy time of the stages it has no operation for "
+                    f"({', '.join(c['stages_added'])}: median {_f(c['added_ms']['median'])} ms"
+                    f" a frame): {_f(c['wall']['median'])} ms, p99 {_f(c['wall']['p99'])}; "
+                    f"speedup {_f(ov.get('speedup_completed'), 2)}× on the whole call."
+                )
         m = r["memory"]
         lines += [
             "",

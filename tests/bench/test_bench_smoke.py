@@ -158,3 +158,64 @@ def test_cli_smoke(tmp_path: Path) -> None:
     assert rep["environment"]["thread_env"]["OPENBLAS_NUM_THREADS"] == "1"
     assert rep["presets"]["tof"]["accuracy"]["frames"] == 2
     assert md.read_text().startswith("# palletpose benchmark")
+
+
+def test_numpy_stage_times_runs_the_numpy_path_and_restores_the_switch(monkeypatch) -> None:
+    import palletpose.core.template as template
+    from palletpose.bench import numpy_stage_times
+    from palletpose.core import _kernels
+
+    calls = []
+    integral = template._integral  # the template stage's numpy path only
+    monkeypatch.setattr(template, "_integral", lambda M: calls.append(1) or integral(M))
+    before = _kernels.HAVE_NUMBA
+    fs = prepare_frames("tof", 2, seed=1, scale=0.5)
+    times = numpy_stage_times(fs.depth_frames, warmup=0)
+    assert len(times) == 2 and all(_finite(t) and t > 0 for t in times)
+    assert calls, "the template stage did not take its numpy path"
+    assert _kernels.HAVE_NUMBA == before
+    with pytest.raises(ValueError, match="frame: expected DepthFrame or PointCloudFrame"):
+        numpy_stage_times([object()], warmup=0)  # not a frame: the switch is still restored
+    assert _kernels.HAVE_NUMBA == before
+
+
+_FAKE_REFERENCE = """
+from dataclasses import dataclass
+STAGES = ("points", "floor")
+INSTALL_HINT = "pip install open3d-cpu"
+def available():
+    return True, ""
+def open3d_version():
+    return "fake"
+@dataclass
+class ReferenceParams:
+    stride: int = 2
+    @classmethod
+    def from_detector_config(cls, cfg):
+        return cls()
+    plain = from_detector_config
+class _Result:
+    timings_ms = {"points": 1.0, "floor": 2.0, "total": 3.0}
+    points = band_points = voxels = clusters = faces = 0
+class Open3DReference:
+    threads = 1
+    def __init__(self, params):
+        pass
+    def run(self, depth, intrinsics):
+        return _Result()
+"""
+
+
+def test_open3d_reference_completed_by_the_numpy_stages(tmp_path: Path) -> None:
+    fake = tmp_path / "ref.py"
+    fake.write_text(_FAKE_REFERENCE)
+    fs = prepare_frames("tof", 3, scale=0.25)
+    extra = [10.0, 30.0, 20.0]
+    out = run_open3d(fs, variants=("matched",), reference=fake, extra_ms=extra)
+    c = out["variants"]["matched"]["completed"]
+    assert c["stages_added"] == list(STAGES[7:]) == ["evidence", "template", "pose"]
+    assert c["added_ms"]["median"] == 20.0
+    wall = out["variants"]["matched"]["timings_ms"]["wall"]["median"]
+    assert 20.0 <= c["wall"]["median"] <= 20.0 + 3 * wall + 1.0  # each frame's sum
+    with pytest.raises(ValueError, match="extra_ms has 2 values for 3 frames"):
+        run_open3d(fs, variants=("matched",), reference=fake, extra_ms=extra[:2])

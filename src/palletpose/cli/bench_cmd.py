@@ -227,6 +227,7 @@ def _print_report(console: Any, report: dict[str, Any]) -> None:
         "O3D matched",
         "O3D plain",
         "speedup m / p",
+        "common / completed",
         "peak Py MB",
         "max RSS MB",
     ):
@@ -250,6 +251,10 @@ def _print_report(console: Any, report: dict[str, Any]) -> None:
             name,
             *(_ms(v["timings_ms"]["wall"]["median"]) if v else "–" for v in vs),
             " / ".join(_ms(v["speedup"]) + "×" if v else "–" for v in vs),
+            " / ".join(
+                _ms(o[k]) + "×" if k in o else "–"
+                for k in ("speedup_common_stages", "speedup_completed")
+            ),
             _ms(r["memory"]["python_peak_mb_max"], 1),
             _ms(r["memory"]["max_rss_mb"], 0),
         )
