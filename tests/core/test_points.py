@@ -122,3 +122,17 @@ def test_bad_clouds_name_the_argument():
         det.detect(PointCloudFrame(np.ones((10, 3)), T_base_cloud=np.eye(3)))
     with pytest.raises(ValueError, match="frame: expected DepthFrame or PointCloudFrame"):
         det.detect(np.zeros((48, 64)))  # type: ignore[arg-type]
+
+
+def test_millimetres_are_told_on_a_full_size_frame():
+    # A VGA frame is probed on every 14th row: millimetres (with holes and invalid rows) are
+    # reported with the probe's median, and metres with the same holes pass.
+    intr = CameraIntrinsics(width=640, height=480, fx=380.0, fy=380.0, cx=319.5, cy=239.5)
+    rng = np.random.default_rng(5)
+    mm = rng.uniform(800.0, 3000.0, (480, 640)).astype(np.float32)
+    mm[rng.random(mm.shape) < 0.3] = 0.0
+    mm[::28] = np.nan  # half of the probed rows have no return at all
+    with pytest.raises(ValueError, match=r"depth: median \d+\.\d looks like millimetres"):
+        PalletDetector().detect(DepthFrame(mm, intr))
+    res = PalletDetector().detect(DepthFrame(mm * np.float32(0.001), intr))
+    assert not any("millimetres" in w for w in res.warnings)

@@ -177,14 +177,18 @@ def _check_depth(
         )
     d = arr.astype(np.float32, copy=False)
     finite_pos = None if _k.HAVE_NUMBA else np.isfinite(d) & (d > 0)
-    # A sparse lattice is enough to tell millimetres from metres.
+    # A sparse lattice is enough to tell millimetres from metres: every 7th column of every
+    # 14th row (7th on small images); each row read costs all its cache lines, whatever the
+    # column step.
+    row_step = 14 if d.shape[0] >= 112 else 7
     if _k.HAVE_NUMBA:
         # Counting tells whether the median is over the guard; it is selected only to be
         # reported, or when the two middle values straddle the guard.
-        above = _k.lattice_above(d, 7, float(config.mm_guard_m))
-        med = float(_k.lattice_median(d, 7)) if above != 0 else float("nan")
+        rows = d[:: row_step // 7]
+        above = _k.lattice_above(rows, 7, float(config.mm_guard_m))
+        med = float(_k.lattice_median(rows, 7)) if above != 0 else float("nan")
     else:
-        sub = d[::7, ::7]
+        sub = d[::row_step, ::7]
         sub = sub[np.isfinite(sub) & (sub > 0)]
         med = float(np.median(sub)) if len(sub) else float("nan")
     if med > config.mm_guard_m:
