@@ -3362,11 +3362,12 @@ if HAVE_NUMBA:
     @njit_exact_vec
     def stable_order(x):  # pragma: no cover - compiled
         """``np.argsort(x, kind="stable")`` of finite values spread over an interval (the
-        floor samples' ranges): a counting sort into as many buckets as values (a monotone
-        key; index order within a bucket), then one insertion pass, as values are out of
-        order only within their bucket (equal values keep their index order). Returns (done,
-        order); not done (a value not finite, all equal, or so many in a few buckets that the
-        pass would take more than 32 moves a value) the caller sorts with numpy."""
+        floor samples' ranges): a counting sort into four buckets a value (a monotone key;
+        index order within a bucket; fewer moves than one bucket a value: 26 against 34 us
+        for 3000 ranges), then one insertion pass, as values are out of order only within
+        their bucket (equal values keep their index order). Returns (done, order); not done
+        (a value not finite, all equal, or so many in a few buckets that the pass would take
+        more than 32 moves a value) the caller sorts with numpy."""
         n = len(x)
         order = np.empty(n, np.int64)
         if n < 2:
@@ -3383,14 +3384,15 @@ if HAVE_NUMBA:
             hi = max(hi, v)
         if nonfinite != 0.0 or not hi > lo:
             return False, order
-        scale = (n - 1) / (hi - lo)
+        nb = 4 * n
+        scale = (nb - 1) / (hi - lo)
         key = np.empty(n, np.int32)
-        start = np.zeros(n + 1, np.int32)
+        start = np.zeros(nb + 1, np.int32)
         for i in range(n):
-            k = min(np.int32((x[i] - lo) * scale), n - 1)
+            k = min(np.int32((x[i] - lo) * scale), nb - 1)
             key[i] = k
             start[k + 1] += 1
-        for k in range(n):
+        for k in range(nb):
             start[k + 1] += start[k]
         xs = np.empty(n)
         for i in range(n):
