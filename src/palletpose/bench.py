@@ -14,7 +14,9 @@ renders and noises *all* of them first, and then times only ``PalletDetector.det
   500 calls; the growth must be flat; numba dispatchers (when numba is used) must not gain
   signatures (no recompilation per frame);
 - the same frames through the Open3D reference pipeline (``benchmarks/open3d_reference.py``)
-  when ``open3d`` is importable, and the ratio.
+  when ``open3d`` is importable, and the ratio; the reference stops before the stages Open3D
+  has no operation for, so it is also reported *completed* by their time in the detector's
+  numpy path (:func:`numpy_stage_times`), frame by frame: the whole-call like for like.
 
 Single thread: BLAS and OpenMP read their thread counts when they load, so
 ``OPENBLAS_NUM_THREADS=1``, ``OMP_NUM_THREADS=1`` and ``MKL_NUM_THREADS=1`` must be in the
