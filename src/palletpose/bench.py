@@ -64,6 +64,7 @@ __all__ = [
     "TARGETS",
     "THREAD_ENV",
     "BenchFrame",
+    "DetectionScorer",
     "FrameSet",
     "bench_scenario",
     "check_targets",
@@ -340,9 +341,12 @@ def time_detector(
     warmup: int = 5,
     keep_results: bool = True,
     resets: Sequence[int] = (),
+    on_result: Callable[[int, DetectionResult], None] | None = None,
 ) -> TimedRun:
     """Run ``warmup`` frames untimed, then time every frame once, in order; ``reset()`` the
-    detector (untimed) before each frame index in ``resets`` (the start of a sequence)."""
+    detector (untimed) before each frame index in ``resets`` (the start of a sequence).
+    ``on_result(k, result)`` is called after each timed call, untimed (the benchmark scores
+    there and keeps no results: a stream does not hold its results either)."""
     for i in range(min(warmup, len(frames)) if warmup > 0 else 0):
         detector.detect(frames[i])
     gc.collect()  # start from a clean heap so the first timed frames don't pay for warm-up
@@ -357,6 +361,8 @@ def time_detector(
         r = detector.detect(f)
         wall.append((time.perf_counter_ns() - t) / 1e6)
         per_frame.append(r.timings_ms)
+        if on_result is not None:
+            on_result(k, r)
         if keep_results:
             results.append(r)
     names = _stage_names([k for t in per_frame for k in t])
@@ -376,43 +382,66 @@ def summarize_run(run: TimedRun) -> dict[str, dict[str, float]]:
 
 
 # ------------------------------------------------------------------------ accuracy
+class DetectionScorer:
+    """:func:`score_detections` one frame at a time: only the counts and centre errors are
+    kept, so a timed pass need not hold its results (whose objects the garbage collector
+    would then traverse, mid-pass)."""
+
+    def __init__(self) -> None:
+        self.frames = self.tp = self.fp = self.misses = self.ignored = 0
+        self.scored = self.found_frames = 0
+        self.candidates = 0
+        self.center_err: list[float] = []
+
+    def add(self, frame: BenchFrame, result: DetectionResult) -> None:
+        from palletpose.eval.matching import match_faces
+        from palletpose.eval.records import estimate_from_detection, estimate_from_dict
+
+        k = self.frames
+        gts = [estimate_from_dict(g, f"frame {k}", gt=True) for g in frame.gt]
+        dets = [estimate_from_detection(d) for d in result.detections]
+        m = match_faces(dets, gts)
+        n_scored = sum(g.scored for g in gts)
+        self.frames += 1
+        self.scored += n_scored
+        self.tp += len(m.pairs)
+        self.fp += len(m.false_positives)
+        self.misses += len(m.misses)
+        self.ignored += len(m.ignored)
+        self.found_frames += bool(n_scored) and not m.misses
+        self.candidates += result.candidates
+        self.center_err += [
+            float(np.linalg.norm(dets[d].center - gts[g].center)) for d, g in m.pairs
+        ]
+
+    def summary(self) -> dict:
+        tp, fp, scored, err = self.tp, self.fp, self.scored, self.center_err
+        return {
+            "frames": self.frames,
+            "gt_scored": scored,
+            "true_positives": tp,
+            "false_positives": fp,
+            "misses": self.misses,
+            "ignored": self.ignored,
+            "recall": round(tp / scored, 4) if scored else float("nan"),
+            "precision": round(tp / (tp + fp), 4) if tp + fp else float("nan"),
+            "frames_all_found": self.found_frames,
+            "center_error_mm_median": round(1000 * float(np.median(err)), 2)
+            if err
+            else float("nan"),
+            "candidates_mean": round(self.candidates / self.frames, 3)
+            if self.frames
+            else float("nan"),
+        }
+
+
 def score_detections(frames: Sequence[BenchFrame], results: Sequence[DetectionResult]) -> dict:
     """Recall and precision of the detections against the ground truth (the evaluation's
     one-to-one matching: centre within 0.15 m, normal within 15°)."""
-    from palletpose.eval.matching import match_faces
-    from palletpose.eval.records import estimate_from_detection, estimate_from_dict
-
-    tp = fp = misses = ignored = scored = found_frames = 0
-    center_err: list[float] = []
-    for k, (f, r) in enumerate(zip(frames, results, strict=True)):
-        gts = [estimate_from_dict(g, f"frame {k}", gt=True) for g in f.gt]
-        dets = [estimate_from_detection(d) for d in r.detections]
-        m = match_faces(dets, gts)
-        n_scored = sum(g.scored for g in gts)
-        scored += n_scored
-        tp += len(m.pairs)
-        fp += len(m.false_positives)
-        misses += len(m.misses)
-        ignored += len(m.ignored)
-        found_frames += bool(n_scored) and not m.misses
-        center_err += [float(np.linalg.norm(dets[d].center - gts[g].center)) for d, g in m.pairs]
-    return {
-        "frames": len(results),
-        "gt_scored": scored,
-        "true_positives": tp,
-        "false_positives": fp,
-        "misses": misses,
-        "ignored": ignored,
-        "recall": round(tp / scored, 4) if scored else float("nan"),
-        "precision": round(tp / (tp + fp), 4) if tp + fp else float("nan"),
-        "frames_all_found": found_frames,
-        "center_error_mm_median": round(1000 * float(np.median(center_err)), 2)
-        if center_err
-        else float("nan"),
-        "candidates_mean": round(float(np.mean([r.candidates for r in results])), 3)
-        if results
-        else float("nan"),
-    }
+    scorer = DetectionScorer()
+    for f, r in zip(frames, results, strict=True):
+        scorer.add(f, r)
+    return scorer.summary()
 
 
 # ------------------------------------------------------------------------ memory
@@ -973,10 +1002,21 @@ def run_preset(
     # steady state: the peak is measured over the timed pass alone.
     peak_reset = reset_peak_rss()
     detector.reset()
-    run = time_detector(detector, dfs, warmup=0, resets=fs.run_starts)
+    # Scored frame by frame and not kept: 200 results held through the pass made the
+    # garbage collector traverse the whole heap mid-pass (a 40 ms collection, and 14 smaller
+    # ones, in 200 d435 frames), which a stream, dropping its results, does not see.
+    scorer = DetectionScorer()
+    run = time_detector(
+        detector,
+        dfs,
+        warmup=0,
+        resets=fs.run_starts,
+        keep_results=False,
+        on_result=lambda k, r: scorer.add(fs.frames[k], r),
+    )
     rss_peak_timed = max_rss_mb() if peak_reset else float("nan")
     timings = summarize_run(run)
-    accuracy = score_detections(fs.frames, run.results)
+    accuracy = scorer.summary()
     del run
     memory = measure_python_peak(detector, dfs, memory_frames)
     memory["rss_mb"] = round(rss_mb(), 2)

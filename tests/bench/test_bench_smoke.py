@@ -219,3 +219,23 @@ def test_open3d_reference_completed_by_the_numpy_stages(tmp_path: Path) -> None:
     assert 20.0 <= c["wall"]["median"] <= 20.0 + 3 * wall + 1.0  # each frame's sum
     with pytest.raises(ValueError, match="extra_ms has 2 values for 3 frames"):
         run_open3d(fs, variants=("matched",), reference=fake, extra_ms=extra[:2])
+
+
+def test_results_scored_frame_by_frame_match_the_kept_ones() -> None:
+    from palletpose.bench import DetectionScorer, score_detections
+
+    fs = prepare_frames("tof", 3, seed=2, scale=0.5)
+    scorer = DetectionScorer()
+    seen: list[int] = []
+
+    def score(k, r) -> None:
+        seen.append(k)
+        scorer.add(fs.frames[k], r)
+
+    run = time_detector(
+        PalletDetector(), fs.depth_frames, warmup=0, keep_results=False, on_result=score
+    )
+    assert seen == [0, 1, 2] and run.results == [] and len(run.wall_ms) == 3
+    kept = time_detector(PalletDetector(), fs.depth_frames, warmup=0)
+    want = score_detections(fs.frames, kept.results)
+    assert scorer.summary() == want and want["gt_scored"] >= 3
