@@ -388,19 +388,22 @@ class DetectionScorer:
     would then traverse, mid-pass)."""
 
     def __init__(self) -> None:
+        # Imported now, not at the first frame: mid-pass, the modules' memory would count
+        # as the timed pass's RSS growth.
+        from palletpose.eval.matching import match_faces
+        from palletpose.eval.records import estimate_from_detection, estimate_from_dict
+
+        self._match, self._det, self._gt = match_faces, estimate_from_detection, estimate_from_dict
         self.frames = self.tp = self.fp = self.misses = self.ignored = 0
         self.scored = self.found_frames = 0
         self.candidates = 0
         self.center_err: list[float] = []
 
     def add(self, frame: BenchFrame, result: DetectionResult) -> None:
-        from palletpose.eval.matching import match_faces
-        from palletpose.eval.records import estimate_from_detection, estimate_from_dict
-
         k = self.frames
-        gts = [estimate_from_dict(g, f"frame {k}", gt=True) for g in frame.gt]
-        dets = [estimate_from_detection(d) for d in result.detections]
-        m = match_faces(dets, gts)
+        gts = [self._gt(g, f"frame {k}", gt=True) for g in frame.gt]
+        dets = [self._det(d) for d in result.detections]
+        m = self._match(dets, gts)
         n_scored = sum(g.scored for g in gts)
         self.frames += 1
         self.scored += n_scored
