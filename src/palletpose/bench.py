@@ -720,6 +720,7 @@ def run_open3d(
     variants: Sequence[str] = ("matched", "plain"),
     reference: str | Path | None = None,
     extra_ms: Sequence[float] | None = None,
+    complete: bool = False,
 ) -> dict:
     """Time the Open3D reference on the same frames, per variant (``matched``: the
     detector's stride and floor sample; ``plain``: full resolution). ``available: False``
@@ -728,11 +729,14 @@ def run_open3d(
     ``extra_ms`` (one value per frame, :func:`numpy_stage_times`): the reference stops
     before the stages Open3D has no operation for; each variant's ``completed`` wall times
     add those stages' numpy times frame by frame: the whole pipeline written with Open3D's
-    operations and numpy."""
+    operations and numpy. ``complete``: measure ``extra_ms`` here (when not given), once the
+    reference is known to run."""
     module, why = load_open3d_reference(reference)
     if module is None:
         return {"available": False, "reason": why}
     cfg = config or DetectorConfig()
+    if complete and extra_ms is None:
+        extra_ms = numpy_stage_times(frames.depth_frames, cfg)
     makers = {
         "matched": module.ReferenceParams.from_detector_config,
         "plain": module.ReferenceParams.plain,
@@ -1055,12 +1059,12 @@ def run_preset(
         _say(progress, f"{preset}: streaming {stream_calls} calls")
         report["streaming"] = stream(detector, dfs, stream_calls, progress=progress)
     if open3d:
-        _say(progress, f"{preset}: Open3D reference on the same {len(dfs)} frames")
-        extra = None
-        if load_open3d_reference()[0] is not None:
-            _say(progress, f"{preset}: the stages Open3D lacks, in numpy, on the same frames")
-            extra = numpy_stage_times(dfs, cfg)
-        o3d = run_open3d(fs, cfg, variants=open3d_variants, extra_ms=extra)
+        _say(
+            progress,
+            f"{preset}: Open3D reference on the same {len(dfs)} frames, and the stages it"
+            " lacks in numpy",
+        )
+        o3d = run_open3d(fs, cfg, variants=open3d_variants, complete=True)
         if o3d.get("available"):
             _compare(o3d, timings)
         report["open3d"] = o3d

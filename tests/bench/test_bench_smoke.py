@@ -120,7 +120,7 @@ def test_open3d_missing_is_reported(tmp_path: Path) -> None:
         "INSTALL_HINT = 'pip install open3d-cpu'\n"
         "def available():\n    return False, 'ImportError: no open3d'\n"
     )
-    out = run_open3d(prepare_frames("tof", 1, scale=0.25), reference=fake)
+    out = run_open3d(prepare_frames("tof", 1, scale=0.25), reference=fake, complete=True)
     assert out["available"] is False
     assert "pip install open3d-cpu" in out["reason"]
 
@@ -219,6 +219,10 @@ def test_open3d_reference_completed_by_the_numpy_stages(tmp_path: Path) -> None:
     assert 20.0 <= c["wall"]["median"] <= 20.0 + 3 * wall + 1.0  # each frame's sum
     with pytest.raises(ValueError, match="extra_ms has 2 values for 3 frames"):
         run_open3d(fs, variants=("matched",), reference=fake, extra_ms=extra[:2])
+    # complete=True measures the numpy stages itself, once the reference is known to run
+    own = run_open3d(fs, variants=("matched",), reference=fake, complete=True)
+    added = own["variants"]["matched"]["completed"]["added_ms"]
+    assert added["min"] >= 0 and added["max"] > 0
 
 
 def test_results_scored_frame_by_frame_match_the_kept_ones() -> None:
