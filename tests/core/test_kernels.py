@@ -1080,6 +1080,50 @@ def test_knn_mean_distances_equal_the_kd_tree():
             assert np.array_equal(got, want), (len(pts), k)
 
 
+def test_knn_sweeps_along_a_diagonal_face_and_stays_exact():
+    """A face at 45° to both level axes is swept along its diagonal (fewer points within a
+    neighbour radius along the sweep than along either axis); the distances stay the k-d
+    tree's for diagonal faces, lines, equal projections and near-duplicates far from the
+    origin (where the rounded projection's gaps need the scan over all points)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(31)
+    t = rng.uniform(0, 1.2, 500)
+    diag = np.column_stack(
+        [t * np.sqrt(0.5), t * np.sqrt(0.5) + rng.normal(0, 0.004, 500), rng.uniform(0, 0.2, 500)]
+    )
+    A, B, ua, ub = K._sweep_direction(np.ascontiguousarray(diag), 8, 4)
+    assert {A, B} == {0, 1} and abs(abs(ua) - np.sqrt(0.5)) < 1e-12 and ua * ub > 0
+    axis = np.column_stack([t, rng.normal(2.0, 0.004, 500), rng.uniform(0, 0.2, 500)])
+    assert K._sweep_direction(np.ascontiguousarray(axis), 8, 4)[2:] == (1.0, 0.0)
+    line = np.column_stack([t, t, np.zeros(500)])  # no area: the bins stay bounded
+    column = np.column_stack([np.zeros(60), np.zeros(60), np.linspace(0, 1, 60)])
+    # Near-duplicates at 1 km: gaps of ~1e-7 m against coordinate ulps of ~1e-13 m.
+    base = rng.uniform(1000.0, 1000.5, (50, 3)) * np.array([1.0, -1.0, 1.0])
+    near = np.vstack([base + rng.normal(0, 1e-7, (50, 3)) for _ in range(4)])
+    near[:, :2] = near[:, :2] @ np.array(
+        [[np.sqrt(0.5), -np.sqrt(0.5)], [np.sqrt(0.5), np.sqrt(0.5)]]
+    )
+    for pts in (diag, line, column, near, np.vstack([diag, axis + 0.3])):
+        for k in (3, 8, 20):
+            got = K.knn_mean_distances(np.ascontiguousarray(pts, dtype=np.float64), k)
+            want = cKDTree(pts).query(pts, k=k + 1)[0][:, 1:].mean(axis=1)
+            assert np.array_equal(got, want), (len(pts), k)
+    # Triples on the sweep's diagonal 1 km out, the nearest neighbour ~1e-7 m away and a
+    # second one nearer by 1e-9 of that: the rounded projections can put them out of order.
+    # Without the scan over all points, some of them get the farther one (this test fails).
+    u = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])
+    for trial in range(20):
+        d = 1e-7 * rng.uniform(0.5, 2, (300, 1))
+        c = (1000.0 + 0.05 * np.arange(300))[:, None] * u
+        nearer = 1 - rng.uniform(1e-9, 1e-7, (300, 1))
+        pts = np.stack([c, c + d * u, c + d * nearer * u], axis=1).reshape(-1, 3)
+        for k in (1, 2):
+            got = K.knn_mean_distances(np.ascontiguousarray(pts), k)
+            want = cKDTree(pts).query(pts, k=k + 1)[0][:, 1:].mean(axis=1)
+            assert np.array_equal(got, want), (trial, k)
+
+
 def test_cluster_cells_groups_as_scipy_labels(monkeypatch):
     from palletpose.config import ClusterConfig
     from palletpose.core import clustering

@@ -2795,7 +2795,8 @@ if HAVE_NUMBA:
     @njit_inline
     def _scan_side(P, Q, m, step, best2, k):  # pragma: no cover - compiled
         """From point m of the sweep outwards by ``step`` (+1 up, -1 down), until the gap along
-        the sweep axis ``Q`` alone exceeds the k-th squared distance in ``best2``."""
+        the sweep direction ``Q`` alone exceeds the k-th squared distance in ``best2`` (with a
+        relative slack far above the rounding of Q: see ``knn_mean_distances``)."""
         slack = 1.0 + 1e-9  # stop only clearly past the k-th: rounding cannot drop a point
         x, y, z, q = P[m, 0], P[m, 1], P[m, 2], Q[m]
         end = P.shape[0] if step > 0 else -1
@@ -2823,28 +2824,95 @@ if HAVE_NUMBA:
             j += step
 
     @njit
+    def _sweep_direction(pts, k, ndir):  # pragma: no cover - compiled
+        """The unit direction (in the plane of the two largest extents, as axis indices A, B
+        and weights ua, ub) of the ``knn_mean_distances`` sweep: of ``ndir`` directions, the
+        one whose projections put the fewest pairs within a neighbour radius of each other
+        (a histogram of bins as wide as the k-NN radius of points spread evenly over the
+        box, pairs counted in adjacent bins). A face seen at 45° to both axes sweeps along
+        its diagonal, not across a strip as wide as its extent along the other axis."""
+        n = pts.shape[0]
+        lo = np.empty(3)
+        hi = np.empty(3)
+        for a in range(3):
+            lo[a] = pts[:, a].min()
+            hi[a] = pts[:, a].max()
+        ext = hi - lo
+        A = 0
+        for a in range(1, 3):
+            if ext[a] > ext[A]:
+                A = a
+        B = 1 if A == 0 else 0
+        for a in range(3):
+            if a != A and ext[a] > ext[B]:
+                B = a
+        span = ext[A] + ext[B]
+        w = np.sqrt(k * ext[A] * ext[B] / (np.pi * n))
+        w = max(w, span / (4 * n), 1e-9)  # at most 4n + 2 bins (a line has no area)
+        nb = int(span / w) + 2
+        cnt = np.zeros(nb, np.int64)
+        best_cost = np.inf
+        ua = 1.0
+        ub = 0.0
+        for t in range(ndir):
+            th = np.pi * t / ndir
+            ca = np.cos(th)
+            sb = np.sin(th)
+            base = min(ca * lo[A], ca * hi[A]) + min(sb * lo[B], sb * hi[B])
+            cnt[:] = 0
+            for i in range(n):
+                q = ca * pts[i, A] + sb * pts[i, B]
+                cnt[min(max(int((q - base) / w), 0), nb - 1)] += 1
+            cost = 0
+            for b in range(nb):
+                c3 = cnt[b] + (cnt[b - 1] if b > 0 else 0) + (cnt[b + 1] if b + 1 < nb else 0)
+                cost += cnt[b] * c3
+            if cost < best_cost:
+                best_cost = cost
+                ua = ca
+                ub = sb
+        return A, B, ua, ub
+
+    @njit
     def knn_mean_distances(pts, k):  # pragma: no cover - compiled
         """Mean distance of each point to its ``k`` nearest others (exact, as a k-d tree).
 
-        A sweep along the axis of largest extent: from each point upwards, then downwards,
-        until the gap along that axis alone exceeds the k-th distance found. Squared
-        distances are kept (the same k nearest) and rooted once; one side at a time keeps
-        the branches predictable (1.5x the alternating sweep), and up to k = 16 a candidate
-        joins the k nearest without a branch (``_scan_side``; 1.6x)."""
+        A sweep along a direction in the plane of the two largest extents
+        (``_sweep_direction``: 0.83x the sweep along the largest axis on the bench's
+        clusters): from each point upwards, then downwards, until the gap along that
+        direction alone exceeds the k-th distance found. Squared distances are kept (the
+        same k nearest) and rooted once; one side at a time keeps the branches predictable
+        (1.5x the alternating sweep), and up to k = 16 a candidate joins the k nearest
+        without a branch (``_scan_side``; 1.6x). The projections are put in order by
+        ``stable_order`` (numpy's stable argsort when it gives up): any order of equal
+        projections gives the same distances.
+
+        A projection off the axes is rounded: a gap along it may exceed the points' true
+        distance by a few ulps of their coordinates (c, the largest magnitude), at most
+        ~3e-15 c. The sweep's relative slack (1e-9 of the squared k-th distance) covers that
+        unless the k-th distance is below ~6e-6 c; a point whose k-th distance is below
+        1e-5 c gets its k nearest by a scan over all points instead (never, on voxels)."""
         n = pts.shape[0]
-        ax = 0
-        best_ext = -1.0
-        for a in range(3):
-            e = pts[:, a].max() - pts[:, a].min()
-            if e > best_ext:
-                best_ext = e
-                ax = a
-        order = np.argsort(pts[:, ax], kind="mergesort")
+        A, B, ua, ub = _sweep_direction(pts, k, 4)
+        tiny = 0.0  # squared k-th distance below which the sweep's slack may not hold
+        if not (ua == 1.0 and ub == 0.0):
+            c = 0.0
+            for i in range(n):
+                c = max(c, abs(pts[i, A]), abs(pts[i, B]))
+            tiny = 1e-10 * c * c
+        Q0 = np.empty(n)
+        for i in range(n):
+            Q0[i] = ua * pts[i, A] + ub * pts[i, B]
+        done, order = stable_order(Q0)
+        if not done:
+            order = np.argsort(Q0, kind="mergesort")
         P = np.empty((n, 3))
+        Q = np.empty(n)
         for m in range(n):
+            o = order[m]
             for a in range(3):
-                P[m, a] = pts[order[m], a]
-        Q = P[:, ax].copy()
+                P[m, a] = pts[o, a]
+            Q[m] = Q0[o]
         out = np.empty(n)
         best2 = np.empty(k)
         best = np.empty(k)
@@ -2853,10 +2921,29 @@ if HAVE_NUMBA:
                 best2[t] = np.inf
             _scan_side(P, Q, m, 1, best2, k)
             _scan_side(P, Q, m, -1, best2, k)
+            if best2[k - 1] < tiny:
+                _scan_all(P, m, best2, k)
             for t in range(k):
                 best[t] = np.sqrt(best2[t])
             out[order[m]] = _pairwise_mean(best, k)
         return out
+
+    @njit
+    def _scan_all(P, m, best2, k):  # pragma: no cover - compiled
+        """``best2``: the k smallest squared distances from point m to the others of ``P``,
+        ascending (the same values whatever the order the points are offered in)."""
+        for t in range(k):
+            best2[t] = np.inf
+        x, y, z = P[m, 0], P[m, 1], P[m, 2]
+        for j in range(P.shape[0]):
+            if j == m:
+                continue
+            dx = P[j, 0] - x
+            dy = P[j, 1] - y
+            dz = P[j, 2] - z
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 < best2[k - 1]:
+                _keep_smallest(best2, k, d2)
 
     @njit
     def widest_opening(S, B, r0s, r1s, cell):  # pragma: no cover - compiled
