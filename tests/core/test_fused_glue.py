@@ -252,3 +252,76 @@ def test_pose_refit_as_numpy_computes_it(frames, monkeypatch):
         assert np.allclose(got.face.normal, want.face.normal, rtol=0, atol=1e-12)
         assert abs(got.face.offset - want.face.offset) < 1e-12
         assert abs(got.sigma_m - want.sigma_m) < 1e-12
+
+
+def test_face_evidence_as_the_steps_one_by_one(frames, monkeypatch):
+    """The fused evidence call gives what the gather, the polish, the recrossing, the grid
+    and its widest opening give called one by one, on every face the detector examines."""
+    real = det_mod._face_evidence_compiled
+    calls = []
+
+    def both(cache, face, vp_level, s_lo, s_hi, stride, cfg, polish):
+        got = real(cache, face, vp_level, s_lo, s_hi, stride, cfg, polish)
+        assert got is not None  # d435 frames: always the fused call
+        tc = cfg.template
+        ev = det_mod.gather_evidence(
+            cache, face, vp_level, s_lo, s_hi, det_mod._GRID_H_MAX, stride, cfg.face
+        )
+        t_model, t_med = ev.thresholds
+        want_face, sigma = det_mod.polish_plane(
+            ev, face, t_model, vp_level, polish[0], polish[4], polish[2:4], t_med
+        )
+        ev = ev.recross(vp_level, want_face)
+        grid = det_mod.classified_grid(
+            ev, sigma, tc.missing_through_weight, s_lo, s_hi, det_mod._GRID_H_MAX, tc.cell_m
+        )
+        g_ev, g_face, g_sigma, g_grid, g_open = got
+        fields = ("s", "h", "dist", "rng", "level", "missing")
+        calls.append(
+            all(_same(getattr(g_ev, k), getattr(ev, k)) for k in fields)
+            and all(
+                _same(np.asarray(getattr(g_face, k)), np.asarray(getattr(want_face, k)))
+                for k in ("normal", "offset", "origin_ab", "reference")
+            )
+            and g_sigma == sigma
+            and all(
+                _same(getattr(g_grid, k), getattr(grid, k))
+                for k in ("solid", "through", "behind_sum", "behind_weight")
+            )
+            and (g_grid.s0, g_grid.cell) == (grid.s0, grid.cell)
+            and g_open == det_mod._widest_opening(grid)
+        )
+        return got
+
+    monkeypatch.setattr(det_mod, "_face_evidence_compiled", both)
+    det = PalletDetector()
+    found = sum(len(det.detect(f.depth).detections) for f in frames)
+    assert found >= 10 and len(calls) >= 30
+    assert all(calls), f"{calls.count(False)} of {len(calls)} faces differ"
+
+
+def test_face_evidence_steps_in_where_it_cannot_fuse(frames, monkeypatch):
+    """Without the fused call (a distorted camera, a cloud take that path) the detector gives
+    the same detections and rejections."""
+    det = PalletDetector()
+    fused = [det.detect(f.depth) for f in frames[:6]]
+    monkeypatch.setattr(det_mod, "_face_evidence_compiled", lambda *a: None)
+    stepwise = [det.detect(f.depth) for f in frames[:6]]
+    for a, b in zip(fused, stepwise, strict=True):
+        assert [d.T_camera_pallet.tolist() for d in a.detections] == [
+            d.T_camera_pallet.tolist() for d in b.detections
+        ]
+        assert [(r.stage, r.reason, r.value) for r in a.rejected] == [
+            (r.stage, r.reason, r.value) for r in b.rejected
+        ]
+
+
+def test_numpy_arange_gives_numpys_values():
+    rng = np.random.default_rng(4)
+    for _ in range(3000):
+        t = float(rng.uniform(0.001, 0.2)) * float(rng.choice([1.0, 10.0, 1e-3]))
+        step = max(0.002, t / 8.0) if rng.random() < 0.7 else float(rng.uniform(1e-4, 0.5))
+        for start, stop in ((-t, t + step), (float(rng.normal()), float(rng.normal()) * 3)):
+            want = np.arange(start, stop, step)
+            got = _k.numpy_arange(start, stop, step)
+            assert got.dtype == want.dtype and np.array_equal(got, want), (start, stop, step)

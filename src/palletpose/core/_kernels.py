@@ -65,6 +65,7 @@ __all__ = [
     "count_valid",
     "em_face_line",
     "evidence_grid",
+    "face_evidence",
     "face_line_ransac",
     "face_planes",
     "face_planes_each",
@@ -98,6 +99,7 @@ __all__ = [
     "median",
     "median_at",
     "msac_costs",
+    "numpy_arange",
     "outer_edge",
     "part_integrals",
     "pixel_points",
@@ -903,6 +905,107 @@ if HAVE_NUMBA:
             t_out[:n],
             t_med,
         )
+
+    @njit
+    def numpy_arange(start, stop, step):  # pragma: no cover - compiled
+        """``np.arange(start, stop, step)`` for floats, with numpy's values: the length
+        ceil((stop - start) / step), then start, start + step, and from the third on
+        start + i * ((start + step) - start) (numpy's fill; numba's arange multiplies
+        ``step`` itself)."""
+        n = max(int(np.ceil((stop - start) / step)), 0)
+        out = np.empty(n)
+        if n > 0:
+            out[0] = start
+        if n > 1:
+            second = start + step
+            out[1] = second
+            delta = second - start
+            for i in range(2, n):
+                out[i] = start + i * delta
+        return out
+
+    @njit
+    def face_evidence(
+        depth,
+        rx,
+        ry,
+        stride,
+        rows,
+        M,
+        offset,
+        far,
+        intr,
+        vp,
+        fn,
+        foff,
+        origin,
+        lat,
+        ref,
+        s_lo,
+        s_hi,
+        h_max,
+        thresholds,
+        polish,
+        missing_weight,
+        cell,
+        r0s,
+        r1s,
+    ):  # pragma: no cover - compiled
+        """A face's evidence in one call, the compiled steps of ``detector._examine_plane``
+        in its order: ``face_roi`` and ``gather_crossings`` (``roi.gather_evidence``),
+        ``polish_face`` (``detector.polish_plane``), ``ray_crossings`` against the polished
+        plane (``Evidence.recross``), ``evidence_grid`` (``template.classified_grid``) and
+        ``widest_opening`` (``detector._widest_opening``), each with the arguments those
+        pass it. ``intr``: (fx, fy, cx, cy, width, height); ``thresholds``: the face
+        config's (inlier_m, quadratic, max_m); ``polish``: (h_lo, h_max, s0, s1,
+        sigma_floor, cos_max). Returns (done, ...): not done (the face's rectangle out of
+        view, or no samples) the caller takes those steps one by one."""
+        fx, fy, cx, cy, width, height = intr
+        status, r0, r1, c0, c1, row_lo, row_hi = face_roi(
+            fn[0], fn[1], origin[0], origin[1], ref, s_lo, s_hi, h_max, rows, offset,
+            fx, fy, cx, cy, width, height, 2,
+        )  # fmt: skip
+        e32 = np.empty(0, np.float32)
+        grid0 = np.empty((0, 0))
+        if status == 0:
+            return (
+                False, e32, e32, e32, e32, np.empty((3, 0), np.float32).T,
+                np.empty(0, np.bool_), 0, fn, foff, origin, 0.0, grid0, grid0, grid0, grid0, 0.0,
+            )  # fmt: skip
+        inlier_m, quad, t_max = thresholds
+        s, h, d, g, lv, miss, t, t_med = gather_crossings(
+            depth, rx, ry, r0, r1, c0, c1, stride, row_lo, row_hi, M, offset, far, vp, fn,
+            foff, origin, lat, ref, s_lo, s_hi, h_max, inlier_m, quad, t_max,
+        )  # fmt: skip
+        if len(s) == 0:
+            return (
+                False, e32, e32, e32, e32, lv, miss, 0, fn, foff, origin, 0.0, grid0, grid0,
+                grid0, grid0, 0.0,
+            )  # fmt: skip
+        t_med = float(t_med)
+        bin_w = max(0.002, t_med / 8.0)
+        edges = numpy_arange(-t_med, t_med + bin_w, bin_w)
+        p_h_lo, p_h_max, p_s0, p_s1, sigma_floor, cos_max = polish
+        pst, pn, poff, po, sigma = polish_face(
+            s, h, d, lv, miss, t, t_med, edges, p_h_lo, p_h_max, p_s0, p_s1, vp, fn, foff,
+            origin, ref, sigma_floor, cos_max,
+        )  # fmt: skip
+        sigma = float(sigma)
+        if pst == 0:
+            nf, of, og = fn, foff, origin
+        else:
+            nf, of, og = pn, float(poff), po
+        lat2 = np.empty(2)
+        lat2[0] = nf[1]
+        lat2[1] = -nf[0]
+        s2, h2, d2 = ray_crossings(lv, vp, nf, of, og, lat2, ref)
+        ncol = max(1, int(np.ceil((s_hi - s_lo) / cell)))
+        nrow = max(1, int(np.ceil(h_max / cell)))
+        S, B, Bd, Bw = evidence_grid(
+            s2, h2, d2, miss, sigma, missing_weight, s_lo, cell, nrow, ncol
+        )
+        opening = widest_opening(S, B, r0s, r1s, cell)
+        return True, s2, h2, d2, g, lv, miss, pst, nf, of, og, sigma, S, B, Bd, Bw, opening
 
     @njit
     def _floor_noise(res, rng, mask):  # pragma: no cover - compiled
@@ -3892,7 +3995,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
-    knn_mean_distances = None  # type: ignore[assignment]
+    knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
     score_templates = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

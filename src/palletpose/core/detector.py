@@ -45,10 +45,12 @@ from palletpose.core.pose import (
     measure_outer_edges,
     refit_plane,
 )
-from palletpose.core.roi import FrameCache, gather_evidence
+from palletpose.core.roi import FAR_M, FrameCache, gather_evidence
 from palletpose.core.seeding import fresh_generator
 from palletpose.core.template import (
     GENERIC_WIDTH_M,
+    Evidence,
+    EvidenceGrid,
     FaceFrame,
     RailGap,
     TemplateMatch,
@@ -434,33 +436,38 @@ class PalletDetector:
                 cfg.face.inlier_m, cfg.face.inlier_max_m
             )
             stride = _evidence_stride(cache.frame, inlier_cent, vp_level, tc, near_bound)
-            ev = gather_evidence(
-                cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX, stride, thresholds_of=cfg.face
+            polish = (
+                float(tc.ignore_below_m),
+                _FACE_POLISH_MAX_H,
+                float(s_min - 0.05),
+                float(s_max + 0.05),
+                float(tc.solid_min_m / tc.solid_sigma),
+                _COS_10_DEG,
             )
-            # No-return pixels sit far along their rays: their range says nothing, and they
-            # take the median threshold of the others.
-            t_model, t_med = (
-                ev.thresholds if ev.thresholds is not None else _sample_thresholds(ev, cfg.face)
-            )
-            # The RANSAC plane comes from 2 cm voxels: polish it on the full-resolution samples
-            # low on the face before classifying against a noise-sized band.
-            face, sigma = polish_plane(
-                ev,
-                face,
-                t_model,
-                vp_level,
-                tc.ignore_below_m,
-                tc.solid_min_m / tc.solid_sigma,
-                (s_min - 0.05, s_max + 0.05),
-                t_med,
-            )
-            ev = ev.recross(vp_level, face)
+            fused = _face_evidence_compiled(cache, face, vp_level, s_lo, s_hi, stride, cfg, polish)
+            if fused is not None:
+                ev, face, sigma, grid, opening = fused
+            else:
+                ev = gather_evidence(
+                    cache, face, vp_level, s_lo, s_hi, _GRID_H_MAX, stride, thresholds_of=cfg.face
+                )
+                # No-return pixels sit far along their rays: their range says nothing, and
+                # they take the median threshold of the others.
+                t_model, t_med = (
+                    ev.thresholds if ev.thresholds is not None else _sample_thresholds(ev, cfg.face)
+                )
+                # The RANSAC plane comes from 2 cm voxels: polish it on the full-resolution
+                # samples low on the face before classifying against a noise-sized band.
+                face, sigma = polish_plane(
+                    ev, face, t_model, vp_level, polish[0], polish[4], polish[2:4], t_med
+                )
+                ev = ev.recross(vp_level, face)
+                grid = classified_grid(
+                    ev, sigma, tc.missing_through_weight, s_lo, s_hi, _GRID_H_MAX, tc.cell_m
+                )
+                opening = _widest_opening(grid)
             t_solid = np.float32(tc.solid_sigma * sigma)  # the solid band, one width per face
-            grid = classified_grid(
-                ev, sigma, tc.missing_through_weight, s_lo, s_hi, _GRID_H_MAX, tc.cell_m
-            )
             view = view_smear(face, vp_level, sigma, s_mid=s_mid)
-        opening = _widest_opening(grid)
         if opening < _MIN_VOXEL_GAP_M:
             return [], [
                 Rejection(
@@ -979,6 +986,73 @@ def _evidence_stride(
     near = float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
     px_per_cell = cell_px / max(near, 1e-3)
     return int(min(8, max(1, np.floor(px_per_cell / tc.pixels_per_cell))))
+
+
+def _face_evidence_compiled(
+    cache: FrameCache,
+    face: FaceFrame,
+    vp_level: F64,
+    s_lo: float,
+    s_hi: float,
+    stride: int,
+    cfg: DetectorConfig,
+    polish: tuple[float, float, float, float, float, float],
+) -> tuple[Evidence, FaceFrame, float, EvidenceGrid, float] | None:
+    """``_examine_plane``'s evidence steps in one compiled call (``_kernels.face_evidence``):
+    the gather with its thresholds, the polish, the samples against the polished plane, their
+    grid and its widest opening, with the values the steps one by one give. None where those
+    take another path (no numba, a cloud, a distorted camera) or find nothing to polish (the
+    face out of view, no samples): the caller takes the steps one by one."""
+    frame, lf = cache.frame, cache.lf
+    intr = frame.intrinsics
+    if not _k.HAVE_NUMBA or not frame.organized or intr is None or intr.is_distorted:
+        return None
+    assert frame.depth is not None and frame.rays is not None
+    fc, tc = cfg.face, cfg.template
+    rx, ry = frame.slopes()
+    r0s, r1s = _opening_rows(tc.cell_m)
+    (done, s, h, d, g, lv, miss, status, n, off, o, sigma, S, B, Bd, Bw, opening) = (
+        _k.face_evidence(
+            frame.depth,
+            rx,
+            ry,
+            stride,
+            lf.rows,
+            lf.columns,
+            float(lf.offset),
+            FAR_M,
+            (
+                float(intr.fx),
+                float(intr.fy),
+                float(intr.cx),
+                float(intr.cy),
+                int(intr.width),
+                int(intr.height),
+            ),
+            np.asarray(vp_level, dtype=np.float64),
+            np.asarray(face.normal, np.float64),
+            float(face.offset),
+            np.asarray(face.origin_ab, np.float64),
+            np.asarray(face.lateral, np.float64),
+            float(face.reference),
+            float(s_lo),
+            float(s_hi),
+            _GRID_H_MAX,
+            (float(fc.inlier_m), float(fc.inlier_quadratic), float(fc.inlier_max_m)),
+            polish,
+            float(tc.missing_through_weight),
+            float(tc.cell_m),
+            r0s,
+            r1s,
+        )
+    )
+    if not done:
+        return None
+    if status != 0:
+        face = FaceFrame(n, float(off), o, face.reference)
+    ev = Evidence(s, h, d, g, lv, miss)
+    grid = EvidenceGrid(S, B, float(s_lo), float(tc.cell_m), Bd, Bw)
+    return ev, face, float(sigma), grid, float(opening)
 
 
 def _sample_thresholds(ev, config) -> tuple[NDArray, float]:

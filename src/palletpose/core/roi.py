@@ -14,9 +14,9 @@ from palletpose.core.band import LevelFrame
 from palletpose.core.points import PreparedFrame
 from palletpose.core.template import Evidence, FaceFrame, ray_crossings
 
-__all__ = ["FrameCache", "gather_evidence"]
+__all__ = ["FAR_M", "FrameCache", "gather_evidence"]
 
-_FAR_M = 100.0  # where a pixel without a return is placed along its ray
+FAR_M = 100.0  # where a pixel without a return is placed along its ray
 
 
 class FrameCache:
@@ -141,7 +141,7 @@ def gather_evidence(
                 row_hi,
                 M,
                 float(lf.offset),
-                _FAR_M,
+                FAR_M,
                 np.asarray(viewpoint_level, dtype=np.float64),
                 np.asarray(face.normal, np.float64),
                 float(face.offset),
@@ -159,7 +159,7 @@ def gather_evidence(
         z = frame.depth[r0:r1:stride, c0:c1:stride].ravel()
         ray = frame.rays[r0:r1:stride, c0:c1:stride].reshape(-1, 2)
         missing = z <= 0
-        zz = np.where(missing, np.float32(_FAR_M), z)
+        zz = np.where(missing, np.float32(FAR_M), z)
         pts = np.stack([ray[:, 0] * zz, ray[:, 1] * zz, zz], axis=1)
         level = lf.to_level(pts)
         rng = zz * np.sqrt(ray[:, 0] ** 2 + ray[:, 1] ** 2 + 1.0)
