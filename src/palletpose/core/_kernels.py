@@ -86,6 +86,7 @@ __all__ = [
     "floor_seeds",
     "fringe_share",
     "gather_crossings",
+    "generic_alternations",
     "generic_runs",
     "grid_integrals",
     "inlier_rms",
@@ -1885,6 +1886,48 @@ if HAVE_NUMBA:
         if nr > 0:
             ends[nr - 1] = ncol
         return vals, starts, ends
+
+    @njit
+    def generic_alternations(vals, starts, ends, cell):  # pragma: no cover - compiled
+        """``template.generic_template``'s scan of the runs (``generic_runs``): the maximal
+        alternations solid, through, solid, ... (pockets 0.1–0.9 m, columns 0.03–0.45 m)
+        that can be a face (three or more columns with pockets up to 0.65 m, or two around
+        one opening of 0.35–0.9 m; outer columns 0.03–0.45 m), as runs [i, j) of each, in
+        the order the scan finds them."""
+        n = len(vals)
+        out_i = np.empty(n, np.int64)
+        out_j = np.empty(n, np.int64)
+        m = 0
+        i = 0
+        while i < n:
+            if vals[i] != 1:
+                i += 1
+                continue
+            j = i + 1
+            while j + 1 < n and vals[j] == -1 and vals[j + 1] == 1:
+                pw = (ends[j] - starts[j]) * cell
+                cw = (ends[j + 1] - starts[j + 1]) * cell
+                if not (0.1 <= pw <= 0.9 and 0.03 <= cw <= 0.45):
+                    break
+                j += 2
+            n_cols = (j - i + 1) // 2
+            widest = -np.inf
+            first_gap = 0.0
+            for q in range(i + 1, j, 2):
+                w = (ends[q] - starts[q]) * cell
+                if q == i + 1:
+                    first_gap = w
+                widest = max(widest, w)
+            two_sided = n_cols == 2 and 0.35 <= first_gap <= 0.9
+            if (n_cols >= 3 and widest <= 0.65) or two_sided:
+                first_w = (ends[i] - starts[i]) * cell
+                last_w = (ends[j - 1] - starts[j - 1]) * cell
+                if 0.03 <= first_w <= 0.45 and 0.03 <= last_w <= 0.45:
+                    out_i[m] = i
+                    out_j[m] = j
+                    m += 1
+            i = j if j > i + 1 else i + 1
+        return out_i[:m], out_j[:m]
 
     @njit
     def _add_box_sums(out, integ, r0, r1, c0, c1, v, nk):  # pragma: no cover - compiled
@@ -3996,7 +4039,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
-    score_templates = None  # type: ignore[assignment]
+    score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]
     lattice_pixels = pixel_points = floor_by_range = floor_ranges = None  # type: ignore[assignment]

@@ -1320,7 +1320,14 @@ def generic_template(
     max_gap, max_rib, max_crack = max(1, round(0.03 / c)), int(0.025 / c), int(0.06 / c)
     if _k.HAVE_NUMBA and grid.solid.flags.c_contiguous and grid.through.flags.c_contiguous:
         v, a, b = _k.generic_runs(grid.solid, grid.through, r0, r1, max_gap, max_rib, max_crack)
-        runs = list(zip(v.tolist(), a.tolist(), b.tolist(), strict=True))
+        # The scan below, compiled: most faces hold no alternation that can be one.
+        found: list[tuple[FaceTemplate, float]] = []
+        for i, j in zip(*(x.tolist() for x in _k.generic_alternations(v, a, b, c)), strict=True):
+            seq = list(zip(v[i:j].tolist(), a[i:j].tolist(), b[i:j].tolist(), strict=True))
+            t = _template_from_runs(grid, seq, r0, r1)
+            if t is not None:
+                found.append(t)
+        return found
     else:
         S = grid.solid[r0:r1].sum(axis=0)
         B = grid.through[r0:r1].sum(axis=0)
