@@ -325,3 +325,37 @@ def test_numpy_arange_gives_numpys_values():
             want = np.arange(start, stop, step)
             got = _k.numpy_arange(start, stop, step)
             assert got.dtype == want.dtype and np.array_equal(got, want), (start, stop, step)
+
+
+def test_polish_face_ranges_as_polish_face_with_the_thresholds():
+    """Thresholds taken from the ranges inside the polish give what the kept ones give."""
+    rng = np.random.default_rng(12)
+    fc = (0.01, 0.004, 0.05)
+    statuses = []
+    for trial in range(60):
+        n = int(rng.integers(0, 3000))
+        # A face 2-4 m out along b, with samples behind it through pockets and no returns.
+        ab = np.c_[rng.uniform(-0.6, 0.6, n), rng.uniform(2.0, 4.0) + rng.normal(0, 0.004, n)]
+        behind = rng.random(n) < 0.3
+        ab[behind, 1] += rng.uniform(0.05, 0.8, behind.sum())
+        level = np.asfortranarray(np.c_[ab, rng.uniform(0, 0.2, n)].astype(np.float32))
+        missing = rng.random(n) < 0.05
+        r = np.hypot(level[:, 0], level[:, 1]).astype(np.float32)
+        s = level[:, 0].copy()
+        h = level[:, 2].copy()
+        dist = (level[:, 1] * np.float32(-1.0) + np.float32(3.0)).astype(np.float32)
+        t, t_med = _k.face_thresholds(r, missing, *fc)
+        bin_w = max(0.002, t_med / 8.0)
+        edges = _k.numpy_arange(-t_med, t_med + bin_w, bin_w)
+        common = (0.025, 0.12, -0.55, 0.55, np.zeros(3), np.array([0.0, -1.0]), 3.0)
+        vp, fn, foff = common[4], common[5], common[6]
+        tail = (np.array([0.0, 3.0]), 0.0, 0.002, float(np.cos(np.radians(10))))
+        want = _k.polish_face(s, h, dist, level, missing, t, float(t_med), edges,
+                              *common[:4], vp, fn, foff, *tail)  # fmt: skip
+        got = _k.polish_face_ranges(s, h, dist, level, missing, r, fc, float(t_med), edges,
+                                    *common[:4], vp, fn, foff, *tail)  # fmt: skip
+        assert all(_same(np.asarray(a), np.asarray(b)) for a, b in zip(got, want, strict=True)), (
+            trial
+        )
+        statuses.append(int(got[0]))
+    assert statuses.count(2) >= 10  # faces polished all the way (EM rounds run): 15 of 60

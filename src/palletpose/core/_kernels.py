@@ -108,6 +108,7 @@ __all__ = [
     "plane_span",
     "point_from_level",
     "polish_face",
+    "polish_face_ranges",
     "pose_axes",
     "quad_row_bounds",
     "radix_order",
@@ -806,6 +807,7 @@ if HAVE_NUMBA:
         inlier_m,
         quad,
         t_max,
+        keep_t=True,
     ):  # pragma: no cover - compiled
         """ROI pixels (every ``stride``-th row and column) whose rays cross the face plane
         within [s_lo, s_hi] × [-0.02, h_max]: crossing (s, h), signed distance, range, level
@@ -813,7 +815,8 @@ if HAVE_NUMBA:
         ranges, each sample's inlier threshold and their median (in the same pass: the
         samples are not read again). Row r is scanned over columns
         [row_lo[r - r0], row_hi[r - r0]) only (bounds that hold every such pixel). Slopes as
-        ``band_select`` takes them."""
+        ``band_select`` takes them. Without ``keep_t`` the thresholds are not kept (an empty
+        array; ``polish_face_ranges`` takes them from the ranges), only their median."""
         sx = rx.shape[0] > 1
         sy = 1 if ry.shape[1] > 1 else 0
         cap = ((r1 - r0 + stride - 1) // stride) * ((c1 - c0 + stride - 1) // stride)
@@ -823,7 +826,7 @@ if HAVE_NUMBA:
         g_out = np.empty(cap, np.float32)
         lv_t = np.empty((3, cap), np.float32)  # coordinate-major: see the return
         miss = np.empty(cap, np.bool_)
-        t_out = np.empty(cap)
+        t_out = np.empty(cap if keep_t else 0)
         valid = np.empty(cap)
         nv = 0
         f_o = vp[0] * fn[0] + vp[1] * fn[1] + foff
@@ -879,7 +882,8 @@ if HAVE_NUMBA:
                 lv_t[2, n] = rl[j]
                 miss[n] = rm[j]
                 t = rt[j]
-                t_out[n] = t
+                if keep_t:
+                    t_out[n] = t
                 valid[nv] = t
                 nv += not rm[j]
                 n += 1
@@ -892,7 +896,7 @@ if HAVE_NUMBA:
         t_med = 0.02
         if n > 0:
             t_med = _median_scratch(valid[:nv]) if nv > 0 else 0.0
-            if nv < n:
+            if nv < n and keep_t:
                 for i in range(n):
                     if miss[i]:
                         t_out[i] = t_med
@@ -903,7 +907,7 @@ if HAVE_NUMBA:
             g_out[:n],
             lv.T,
             miss[:n],
-            t_out[:n],
+            t_out[:n] if keep_t else t_out,
             t_med,
         )
 
@@ -974,9 +978,9 @@ if HAVE_NUMBA:
                 np.empty(0, np.bool_), 0, fn, foff, origin, 0.0, grid0, grid0, grid0, grid0, 0.0,
             )  # fmt: skip
         inlier_m, quad, t_max = thresholds
-        s, h, d, g, lv, miss, t, t_med = gather_crossings(
+        s, h, d, g, lv, miss, _, t_med = gather_crossings(
             depth, rx, ry, r0, r1, c0, c1, stride, row_lo, row_hi, M, offset, far, vp, fn,
-            foff, origin, lat, ref, s_lo, s_hi, h_max, inlier_m, quad, t_max,
+            foff, origin, lat, ref, s_lo, s_hi, h_max, inlier_m, quad, t_max, False,
         )  # fmt: skip
         if len(s) == 0:
             return (
@@ -987,9 +991,9 @@ if HAVE_NUMBA:
         bin_w = max(0.002, t_med / 8.0)
         edges = numpy_arange(-t_med, t_med + bin_w, bin_w)
         p_h_lo, p_h_max, p_s0, p_s1, sigma_floor, cos_max = polish
-        pst, pn, poff, po, sigma = polish_face(
-            s, h, d, lv, miss, t, t_med, edges, p_h_lo, p_h_max, p_s0, p_s1, vp, fn, foff,
-            origin, ref, sigma_floor, cos_max,
+        pst, pn, poff, po, sigma = polish_face_ranges(
+            s, h, d, lv, miss, g, thresholds, t_med, edges, p_h_lo, p_h_max, p_s0, p_s1, vp,
+            fn, foff, origin, ref, sigma_floor, cos_max,
         )  # fmt: skip
         sigma = float(sigma)
         if pst == 0:
@@ -2598,6 +2602,33 @@ if HAVE_NUMBA:
             flag[i] = np.int8(can) + np.int8(can & on)
 
     @njit_exact_vec
+    def _polish_flags_ranges(
+        s, h, dist, rng, missing, t_med, inlier_m, quad, t_max, W, h_lo, h_max, s0, s1, flag
+    ):  # pragma: no cover - compiled
+        """``_polish_flags`` with each threshold from the sample's range (``_face_threshold``
+        of the float32 range, as ``gather_crossings`` has it; ``t_med`` without a return)."""
+        for i in range(len(s)):
+            t = _face_threshold(np.float64(rng[i]), inlier_m, quad, t_max)
+            t = t_med if missing[i] else t
+            ad = abs(dist[i])
+            can = (
+                (ad <= W + 0.05)
+                & (h[i] >= h_lo - 0.03)
+                & (h[i] <= h_max + 0.03)
+                & (s[i] >= s0 - 0.05)
+                & (s[i] <= s1 + 0.05)
+            )
+            on = (
+                (ad <= W)
+                & (h[i] >= h_lo)
+                & (h[i] <= h_max)
+                & (s[i] >= s0)
+                & (s[i] <= s1)
+                & (ad <= t)
+            )
+            flag[i] = np.int8(can) + np.int8(can & on)
+
+    @njit_exact_vec
     def _polish_on_face(la, lb, lh, lm, pl, h_lo, h_max, s0, s1, onf):  # pragma: no cover
         """Whether each sample (level a, b, h; ``lm`` no return) crosses the plane ``pl``
         within [h_lo, h_max] x [s0, s1] (``_crossing32``, without branches)."""
@@ -2631,15 +2662,80 @@ if HAVE_NUMBA:
         """``detector.polish_plane`` in one pass: (status, normal, offset, origin, sigma);
         status 0: the input plane stands, 1: the plane (normal, offset, origin) as it is,
         2: with the origin moved onto the final plane."""
+        # The samples that can matter (a margin covers the plane's small moves) and which of
+        # them the first fit takes (flag 1 and 2), in a pass that vectorizes.
+        flag = np.empty(len(s), np.int8)
+        _polish_flags(s, h, dist, t_model, 3.0 * t_med, h_lo, h_max, s0, s1, flag)
+        return _polish_flagged(
+            s, h, dist, level, missing, flag, t_med, edges, h_lo, h_max, s0, s1, vp, fn, foff,
+            origin, ref, sigma_floor, cos_max,
+        )  # fmt: skip
+
+    @njit
+    def polish_face_ranges(
+        s,
+        h,
+        dist,
+        level,
+        missing,
+        rng,
+        thresholds,
+        t_med,
+        edges,
+        h_lo,
+        h_max,
+        s0,
+        s1,
+        vp,
+        fn,
+        foff,
+        origin,
+        ref,
+        sigma_floor,
+        cos_max,
+    ):  # pragma: no cover - compiled
+        """``polish_face`` with each sample's threshold taken from its range ``rng`` as
+        ``gather_crossings`` computes it (``thresholds``: inlier_m, quadratic, max_m; a sample
+        without a return: ``t_med``), for a gather that did not keep them."""
+        inlier_m, quad, t_max = thresholds
+        flag = np.empty(len(s), np.int8)
+        _polish_flags_ranges(
+            s, h, dist, rng, missing, t_med, inlier_m, quad, t_max, 3.0 * t_med, h_lo, h_max,
+            s0, s1, flag,
+        )  # fmt: skip
+        return _polish_flagged(
+            s, h, dist, level, missing, flag, t_med, edges, h_lo, h_max, s0, s1, vp, fn, foff,
+            origin, ref, sigma_floor, cos_max,
+        )  # fmt: skip
+
+    @njit
+    def _polish_flagged(
+        s,
+        h,
+        dist,
+        level,
+        missing,
+        flag,
+        t_med,
+        edges,
+        h_lo,
+        h_max,
+        s0,
+        s1,
+        vp,
+        fn,
+        foff,
+        origin,
+        ref,
+        sigma_floor,
+        cos_max,
+    ):  # pragma: no cover - compiled
+        """``polish_face`` after its first selection ``flag``: those samples in order, their
+        level coordinates as contiguous arrays and the histogram of the first fit's
+        distances, the first fit, then the EM rounds."""
         W = 3.0 * t_med
         N = len(s)
         nb = len(edges) - 1
-        # The samples that can matter (a margin covers the plane's small moves) and which of
-        # them the first fit takes (flag 1 and 2), in a pass that vectorizes; then those in
-        # order, their level coordinates as contiguous arrays, and the histogram of the
-        # first fit's distances.
-        flag = np.empty(N, np.int8)
-        _polish_flags(s, h, dist, t_model, W, h_lo, h_max, s0, s1, flag)
         idx = np.empty(N, np.int64)
         sel = np.empty(N, np.bool_)
         la = np.empty(N, np.float32)
@@ -4036,6 +4132,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     ray_crossings = lateral_sse = grid_integrals = rank_peaks = None  # type: ignore[assignment]
     lateral_offset = pose_axes = face_planes_each = None  # type: ignore[assignment]
     polish_face = face_line_ransac = evidence_grid = face_thresholds = None  # type: ignore[assignment]
+    polish_face_ranges = None  # type: ignore[assignment]
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
