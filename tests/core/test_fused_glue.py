@@ -359,3 +359,31 @@ def test_polish_face_ranges_as_polish_face_with_the_thresholds():
         )
         statuses.append(int(got[0]))
     assert statuses.count(2) >= 10  # faces polished all the way (EM rounds run): 15 of 60
+
+
+def test_face_voxels_each_as_each_cluster_alone(frames, monkeypatch):
+    """The batched outlier call gives each cluster's voxels as the per-cluster call does, and
+    its packed face voxels are their concatenation."""
+    real = det_mod._face_voxels_each
+    calls = []
+
+    def both(vox, clusters, cfg, vp):
+        sets, packed = real(vox, clusters, cfg, vp)
+        want = [det_mod._face_voxels(vox, cl, cfg, vp) for cl in clusters]
+        ok = len(sets) == len(want) and all(
+            all(_same(a, b) for a, b in zip(got, w, strict=True))
+            for got, w in zip(sets, want, strict=True)
+        )
+        if clusters:
+            face, rng, kb = packed
+            ok &= _same(face, np.concatenate([w[3] for w in want]))
+            ok &= _same(rng, np.concatenate([w[4] for w in want]))
+            ok &= kb.tolist() == np.cumsum([0] + [len(w[3]) for w in want]).tolist()
+        calls.append((ok, len(clusters)))
+        return sets, packed
+
+    monkeypatch.setattr(det_mod, "_face_voxels_each", both)
+    det = PalletDetector()
+    for f in frames:
+        det.detect(f.depth)
+    assert sum(n for _, n in calls) >= 30 and all(ok for ok, _ in calls)

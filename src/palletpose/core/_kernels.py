@@ -74,6 +74,7 @@ __all__ = [
     "face_thresholds",
     "face_voxel_span",
     "face_voxels",
+    "face_voxels_each",
     "fine_profile",
     "floor_by_range",
     "floor_final_noise",
@@ -3026,6 +3027,36 @@ if HAVE_NUMBA:
         return cent, refs, idx, face, rng
 
     @njit
+    def face_voxels_each(
+        centroid, reference, voxels, bounds, max_h, k, std_ratio, enabled, vp_a, vp_b
+    ):  # pragma: no cover - compiled
+        """``face_voxels`` of each candidate (its voxels ``voxels[bounds[c]:bounds[c + 1]]``)
+        in one call: the outputs concatenated, with the bounds of each candidate's kept
+        voxels (its centroids, references and bounds as the input's)."""
+        V = len(voxels)
+        C = len(bounds) - 1
+        cent = np.empty((V, 3), np.float32)
+        refs = np.empty(V, np.float32)
+        idx = np.empty(V, np.int64)
+        face = np.empty((V, 3), np.float32)
+        rng = np.empty(V, np.float32)
+        kb = np.zeros(C + 1, np.int64)
+        for c in range(C):
+            lo, hi = bounds[c], bounds[c + 1]
+            ce, re, ix, fa, rg = face_voxels(
+                centroid, reference, voxels[lo:hi], max_h, k, std_ratio, enabled, vp_a, vp_b
+            )
+            cent[lo:hi] = ce
+            refs[lo:hi] = re
+            m = kb[c]
+            nk = len(ix)
+            idx[m : m + nk] = ix
+            face[m : m + nk] = fa
+            rng[m : m + nk] = rg
+            kb[c + 1] = m + nk
+        return cent, refs, idx[: kb[C]], face[: kb[C]], rng[: kb[C]], kb
+
+    @njit
     def _keep_smallest(best2, k, d2):  # pragma: no cover - compiled
         """Insert ``d2`` into the ascending k smallest ``best2`` (it is below the last)."""
         t = k - 1
@@ -4136,6 +4167,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
+    face_voxels_each = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

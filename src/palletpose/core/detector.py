@@ -266,11 +266,16 @@ class PalletDetector:
         rng = fresh_generator(cfg.face.seed, "face")
         vp_ab32 = vp_level[:2].astype(np.float32)
         with timer.stage("outliers"):
-            voxel_sets = [_face_voxels(vox, cl, cfg, vp_ab32) for cl in clusters]
+            voxel_sets, packed = _face_voxels_each(vox, clusters, cfg, vp_ab32)
         with timer.stage("face_ransac"):
             # Every candidate's search in turn from the one generator (one compiled call).
             fits = fit_face_planes_each(
-                [v[3] for v in voxel_sets], [v[4] for v in voxel_sets], vp_level[:2], cfg.face, rng
+                [v[3] for v in voxel_sets],
+                [v[4] for v in voxel_sets],
+                vp_level[:2],
+                cfg.face,
+                rng,
+                packed=packed,
             )
         for cl, (cent, refs, idx_keep, _, _), (planes, notes) in zip(
             clusters, voxel_sets, fits, strict=True
@@ -883,6 +888,39 @@ def _noise_fringe(
     ends = np.searchsorted(s, s + window_m, side="right")
     share = float(np.max(ends - np.arange(len(s)))) / len(s)
     return share if share < _FRINGE_WINDOW_SHARE else None
+
+
+def _face_voxels_each(
+    vox: VoxelSet, clusters: list[Cluster], cfg: DetectorConfig, vp_ab32: NDArray[np.float32]
+) -> tuple[list[tuple], tuple[NDArray, NDArray, NDArray] | None]:
+    """:func:`_face_voxels` of each cluster; where numba is, in one compiled call, with the
+    kept voxels' centroids, ranges and bounds concatenated (``fit_face_planes_each``'s
+    ``packed``), else None for those."""
+    if not (_k.HAVE_NUMBA and vox.centroid.dtype == vox.reference.dtype == np.float32) or not (
+        clusters
+    ):
+        return [_face_voxels(vox, cl, cfg, vp_ab32) for cl in clusters], None
+    bounds = np.zeros(len(clusters) + 1, np.int64)
+    np.cumsum([len(cl.voxels) for cl in clusters], out=bounds[1:])
+    cent, refs, idx, face, rng, kb = _k.face_voxels_each(
+        vox.centroid,
+        vox.reference,
+        np.concatenate([cl.voxels for cl in clusters]),
+        bounds,
+        np.float32(FACE_FIT_MAX_H),
+        cfg.outliers.neighbours,
+        float(cfg.outliers.std_ratio),
+        cfg.outliers.enabled,
+        vp_ab32[0],
+        vp_ab32[1],
+    )
+    b, k = bounds.tolist(), kb.tolist()
+    sets = [
+        (cent[b[c] : b[c + 1]], refs[b[c] : b[c + 1]], idx[k[c] : k[c + 1]],
+         face[k[c] : k[c + 1]], rng[k[c] : k[c + 1]])
+        for c in range(len(clusters))
+    ]  # fmt: skip
+    return sets, (face, rng, kb)
 
 
 def _face_voxels(

@@ -177,10 +177,12 @@ def fit_face_planes_each(
     config: FaceConfig,
     generator: np.random.Generator,
     min_span_m: float = 0.2,
+    packed: tuple[NDArray, NDArray, NDArray] | None = None,
 ) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
     """:func:`fit_face_planes` on each candidate in turn (``levels[i]``, ``rngs[i]``), drawing
     from ``generator`` in that order: the same planes and notes, in one compiled call where
-    numba is (per call, numba types a Generator argument in Python)."""
+    numba is (per call, numba types a Generator argument in Python). ``packed``: the
+    candidates' levels and ranges already concatenated, with their bounds."""
     compiled = _k.HAVE_NUMBA and all(
         lv.dtype == np.float32 and np.asarray(r).dtype == np.float32
         for lv, r in zip(levels, rngs, strict=True)
@@ -191,12 +193,15 @@ def fit_face_planes_each(
             for lv, r in zip(levels, rngs, strict=True)
         ]
     min_len = min(0.1, 0.5 * min_span_m)
-    sizes = [len(lv) for lv in levels]
-    bounds = np.zeros(len(levels) + 1, np.int64)
-    np.cumsum(sizes, out=bounds[1:])
+    if packed is not None:
+        level_all, rng_all, bounds = packed
+    else:
+        bounds = np.zeros(len(levels) + 1, np.int64)
+        np.cumsum([len(lv) for lv in levels], out=bounds[1:])
+        level_all, rng_all = np.concatenate(levels), np.concatenate(rngs)
     normals, offsets, angles, flat, fb, kinds, values, n_planes, n_notes = _k.face_planes_each(
-        np.ascontiguousarray(np.concatenate(levels)),
-        np.ascontiguousarray(np.concatenate(rngs)),
+        np.ascontiguousarray(level_all),
+        np.ascontiguousarray(rng_all),
         bounds,
         generator,
         float(config.inlier_m),
