@@ -387,3 +387,39 @@ def test_face_voxels_each_as_each_cluster_alone(frames, monkeypatch):
     for f in frames:
         det.detect(f.depth)
     assert sum(n for _, n in calls) >= 30 and all(ok for ok, _ in calls)
+
+
+def test_floor_samples_as_the_sample_and_its_range_order(frames):
+    """The fused floor sampling gives the samples, ranges, thresholds and range order the
+    draw and ``_ranged`` give, leaves the generator where they do, and gives no order below
+    ``min_inliers`` samples (a sparse frame draws all its lattice pixels)."""
+    from dataclasses import replace as dc_replace
+
+    from palletpose.config import FloorConfig, PointsConfig
+    from palletpose.core import floor as F
+    from palletpose.core.points import prepare_frame
+
+    cfg = FloorConfig()
+    seen = {"all": 0, "drawn": 0, "none": 0}
+    for i, f in enumerate(frames):
+        depth = f.depth.depth.copy()
+        if i % 3 == 1:  # sparse: fewer valid lattice pixels than samples
+            depth[np.random.default_rng(i).random(depth.shape) < 0.93] = 0
+        if i % 3 == 2 and i > 6:  # almost nothing: below min_inliers
+            depth[:] = 0
+            depth[-1, ::40] = 2.0
+        prep = prepare_frame(dc_replace(f.depth, depth=depth), PointsConfig())
+        g1, g2 = np.random.default_rng(i), np.random.default_rng(i)
+        pts, ranged = F._sampled_and_ranged(prep, cfg, g1)
+        want_pts = F._sample_floor_points(prep, cfg, g2)
+        assert _same(pts, want_pts)
+        if len(want_pts) < cfg.min_inliers:
+            assert ranged is None
+            seen["none"] += 1
+        else:
+            want = F._ranged(want_pts, prep.viewpoint, cfg)
+            got_all, want_all = ranged[0] + ranged[1], want[0] + want[1]
+            assert all(_same(a, b) for a, b in zip(got_all, want_all, strict=True))
+            seen["drawn" if len(want_pts) == cfg.sample_points else "all"] += 1
+        assert g1.integers(0, 1 << 30, 8).tolist() == g2.integers(0, 1 << 30, 8).tolist()
+    assert min(seen.values()) >= 1, seen

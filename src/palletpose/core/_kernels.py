@@ -83,6 +83,7 @@ __all__ = [
     "floor_noise_about",
     "floor_ranges",
     "floor_refine_pick",
+    "floor_samples",
     "floor_scores",
     "floor_seeds",
     "fringe_share",
@@ -3780,6 +3781,24 @@ if HAVE_NUMBA:
         return True, order
 
     @njit
+    def floor_samples(depth, rx, ry, rr, cc, pick, vp, inlier_m, quad):  # pragma: no cover
+        """``floor._sample_floor_points`` after its draw and ``floor._ranged`` in one call:
+        the pixels ``rr[pick]``, ``cc[pick]`` (all of them for an empty ``pick``) as points
+        (``pixel_points``), their ranges and thresholds (``floor_ranges``), and those in
+        range order (``stable_order``, or numba's merge sort, stable as numpy's, where it
+        gives up; ``floor_by_range``)."""
+        if len(pick):
+            rr = rr[pick]
+            cc = cc[pick]
+        pts = pixel_points(depth, rx, ry, rr, cc)
+        rng_pts, thresh = floor_ranges(pts, vp, inlier_m, quad)
+        done, order = stable_order(rng_pts)
+        if not done:
+            order = np.argsort(rng_pts, kind="mergesort")
+        pts_r, rng_r, thr_r = floor_by_range(pts, rng_pts, thresh, order)
+        return pts, rng_pts, thresh, order, pts_r, rng_r, thr_r
+
+    @njit
     def floor_by_range(pts, rng, thr, order):  # pragma: no cover - compiled
         """``floor._by_range``: points, ranges and inlier distances in ``order``."""
         N = pts.shape[0]
@@ -4167,7 +4186,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
-    face_voxels_each = None  # type: ignore[assignment]
+    face_voxels_each = floor_samples = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

@@ -162,21 +162,57 @@ def _estimate(
     return fl
 
 
+_Ranged = tuple[tuple[NDArray, NDArray], tuple[NDArray, NDArray, NDArray, NDArray]]
+
+
+def _sampled_and_ranged(
+    frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
+) -> tuple[NDArray, _Ranged | None]:
+    """:func:`_sample_floor_points` and, with at least ``min_inliers`` samples, their
+    :func:`_ranged` (None below that): for a depth image where numba is, in one compiled call
+    after the draw."""
+    if not (_k.HAVE_NUMBA and frame.organized):
+        pts = _sample_floor_points(frame, config, rng)
+        if len(pts) < max(3, config.min_inliers):
+            return pts, None
+        return pts, _ranged(pts, frame.viewpoint, config)
+    rr, cc = _floor_lattice(frame, config)
+    pick = np.empty(0, np.int64)
+    if len(rr) > config.sample_points:
+        pick = rng.choice(len(rr), config.sample_points, replace=False)
+    if (len(pick) or len(rr)) < max(3, config.min_inliers):
+        return _k.pixel_points(frame.depth, *frame.slopes(), rr, cc), None
+    pts, rng_pts, thresh, order, pts_r, rng_r, thr_r = _k.floor_samples(
+        frame.depth,
+        *frame.slopes(),
+        rr,
+        cc,
+        pick,
+        np.asarray(frame.viewpoint, dtype=np.float64),
+        float(config.inlier_m),
+        float(config.inlier_quadratic),
+    )
+    return pts, ((rng_pts, thresh), (order, pts_r, rng_r, thr_r))
+
+
+def _floor_lattice(frame: PreparedFrame, config: FloorConfig) -> tuple[NDArray, NDArray]:
+    """Rows and columns of the valid pixels of a regular lattice over the lower rows."""
+    assert frame.depth is not None
+    H, W = frame.depth.shape
+    r0 = int(H * (1.0 - config.lower_fraction))
+    step = max(1, int(np.sqrt((H - r0) * W / (4.0 * config.sample_points))))
+    if _k.HAVE_NUMBA:
+        return _k.lattice_pixels(frame.depth, r0, step)
+    rr, cc = np.nonzero(frame.depth[r0::step, ::step] > 0)
+    return np.arange(r0, H, step)[rr], np.arange(0, W, step)[cc]
+
+
 def _sample_floor_points(
     frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
 ) -> NDArray:
     if frame.organized:
-        assert frame.depth is not None
-        H, W = frame.depth.shape
-        r0 = int(H * (1.0 - config.lower_fraction))
         # A regular lattice over the lower rows, then a random subset of the valid pixels.
-        step = max(1, int(np.sqrt((H - r0) * W / (4.0 * config.sample_points))))
-        if _k.HAVE_NUMBA:
-            rr, cc = _k.lattice_pixels(frame.depth, r0, step)
-        else:
-            rr, cc = np.nonzero(frame.depth[r0::step, ::step] > 0)
-            rr = np.arange(r0, H, step)[rr]
-            cc = np.arange(0, W, step)[cc]
+        rr, cc = _floor_lattice(frame, config)
         if len(rr) > config.sample_points:
             pick = rng.choice(len(rr), config.sample_points, replace=False)
             rr, cc = rr[pick], cc[pick]
@@ -206,13 +242,19 @@ def fit_floor_ransac(
 
 
 def _fit_floor(
-    pts: NDArray, up_prior: F64, viewpoint: F64, config: FloorConfig, rng: np.random.Generator
+    pts: NDArray,
+    up_prior: F64,
+    viewpoint: F64,
+    config: FloorConfig,
+    rng: np.random.Generator,
+    ranged: _Ranged | None = None,
 ) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
-    """:func:`fit_floor_ransac`, and the noise of the inliers about the final plane."""
+    """:func:`fit_floor_ransac`, and the noise of the inliers about the final plane;
+    ``ranged``: :func:`_ranged` of ``pts`` when the caller has it."""
     n_pts = len(pts)
     if n_pts < max(3, config.min_inliers):
         raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
-    (rng_pts, thresh), by_range = _ranged(pts, viewpoint, config)
+    (rng_pts, thresh), by_range = ranged if ranged is not None else _ranged(pts, viewpoint, config)
     K = config.iterations
     idx = rng.integers(0, n_pts, size=(K, 3))
     if _k.HAVE_NUMBA:
@@ -447,10 +489,10 @@ def track_floor(
     ``track_max_step_m`` (camera height) from ``prior``: the previous floor is then out of
     view or the refinement slid onto another surface."""
     rng = fresh_generator(config.seed, "floor")
-    pts = _sample_floor_points(frame, config, rng)
-    if len(pts) < max(3, config.min_inliers):
+    pts, ranged = _sampled_and_ranged(frame, config, rng)
+    if ranged is None:
         return TrackLost(f"only {len(pts)} floor samples (need {config.min_inliers})", True)
-    _, (_, pts_r, rng_r, thr_r) = _ranged(pts, frame.viewpoint, config)
+    _, (_, pts_r, rng_r, thr_r) = ranged
     normal, offset, mask_r, _, noise = _refine_floor(
         pts_r,
         rng_r,
@@ -490,10 +532,10 @@ def noise_about_plane(
     tightened to the measured noise as the refinement does, the plane held fixed. No noise
     (zeros) when too little floor is in view."""
     rng = fresh_generator(config.seed, "floor")
-    pts = _sample_floor_points(frame, config, rng)
-    if len(pts) < max(3, config.min_inliers):
+    _, ranged = _sampled_and_ranged(frame, config, rng)
+    if ranged is None:
         return FloorNoise(0.0, 0.0), 0, 0.0
-    _, (_, pts_r, rng_r, thr_r) = _ranged(pts, frame.viewpoint, config)
+    _, (_, pts_r, rng_r, thr_r) = ranged
     n = np.asarray(normal, dtype=np.float64)
     if _k.HAVE_NUMBA:
         c0, c2, count, rms = _k.floor_noise_about(pts_r, rng_r, thr_r, n, float(offset))
@@ -530,6 +572,8 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
     if config.mode == "mount":
         raise ValueError("floor.mode is 'mount' but the frame has no T_base_camera/T_base_cloud")
     rng = fresh_generator(config.seed, "floor")
-    pts = _sample_floor_points(frame, config, rng)
-    normal, offset, mask, noise = _fit_floor(pts, frame.up_prior, frame.viewpoint, config, rng)
+    pts, ranged = _sampled_and_ranged(frame, config, rng)
+    normal, offset, mask, noise = _fit_floor(
+        pts, frame.up_prior, frame.viewpoint, config, rng, ranged
+    )
     return _estimate(frame, normal, offset, "fitted", pts, mask), noise
