@@ -371,7 +371,7 @@ def test_face_voxels_each_as_each_cluster_alone(frames, monkeypatch):
         sets, packed = real(vox, clusters, cfg, vp)
         want = [det_mod._face_voxels(vox, cl, cfg, vp) for cl in clusters]
         ok = len(sets) == len(want) and all(
-            all(_same(a, b) for a, b in zip(got, w, strict=True))
+            all(_same(a, b) for a, b in zip(got, w[:3], strict=True))
             for got, w in zip(sets, want, strict=True)
         )
         if clusters:

@@ -10,6 +10,7 @@ time each stage took.
 from __future__ import annotations
 
 import functools
+import itertools
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import replace
@@ -27,6 +28,7 @@ from palletpose.core.face_plane import (
     FacePlane,
     face_threshold,
     fit_face_planes_each,
+    fit_face_planes_packed,
     fit_line_lsq,
 )
 from palletpose.core.floor import (
@@ -269,15 +271,14 @@ class PalletDetector:
             voxel_sets, packed = _face_voxels_each(vox, clusters, cfg, vp_ab32)
         with timer.stage("face_ransac"):
             # Every candidate's search in turn from the one generator (one compiled call).
-            fits = fit_face_planes_each(
-                [v[3] for v in voxel_sets],
-                [v[4] for v in voxel_sets],
-                vp_level[:2],
-                cfg.face,
-                rng,
-                packed=packed,
-            )
-        for cl, (cent, refs, idx_keep, _, _), (planes, notes) in zip(
+            if packed is not None:
+                fits = fit_face_planes_packed(*packed, vp_level[:2], cfg.face, rng)
+            else:
+                fits = fit_face_planes_each(
+                    [v[3] for v in voxel_sets], [v[4] for v in voxel_sets], vp_level[:2],
+                    cfg.face, rng,
+                )  # fmt: skip
+        for cl, (cent, refs, idx_keep, *_), (planes, notes) in zip(
             clusters, voxel_sets, fits, strict=True
         ):
             center = _Centre(lf, lambda cent=cent: _voxel_mean(cent))
@@ -893,15 +894,16 @@ def _noise_fringe(
 def _face_voxels_each(
     vox: VoxelSet, clusters: list[Cluster], cfg: DetectorConfig, vp_ab32: NDArray[np.float32]
 ) -> tuple[list[tuple], tuple[NDArray, NDArray, NDArray] | None]:
-    """:func:`_face_voxels` of each cluster; where numba is, in one compiled call, with the
-    kept voxels' centroids, ranges and bounds concatenated (``fit_face_planes_each``'s
-    ``packed``), else None for those."""
+    """:func:`_face_voxels` of each cluster. Where numba is, in one compiled call: each
+    cluster's (centroids, references, kept indices), and the kept voxels' centroids and
+    ranges concatenated with their bounds (for ``fit_face_planes_packed``); else the full
+    tuples and None."""
     if not (_k.HAVE_NUMBA and vox.centroid.dtype == vox.reference.dtype == np.float32) or not (
         clusters
     ):
         return [_face_voxels(vox, cl, cfg, vp_ab32) for cl in clusters], None
-    bounds = np.zeros(len(clusters) + 1, np.int64)
-    np.cumsum([len(cl.voxels) for cl in clusters], out=bounds[1:])
+    # (Python's running sum: np.cumsum converting a short list costs several times it.)
+    bounds = np.array([0, *itertools.accumulate(len(cl.voxels) for cl in clusters)], np.int64)
     cent, refs, idx, face, rng, kb = _k.face_voxels_each(
         vox.centroid,
         vox.reference,
@@ -915,11 +917,11 @@ def _face_voxels_each(
         vp_ab32[1],
     )
     b, k = bounds.tolist(), kb.tolist()
+    # (The face voxels go to the RANSAC packed: no per-cluster views of them.)
     sets = [
-        (cent[b[c] : b[c + 1]], refs[b[c] : b[c + 1]], idx[k[c] : k[c + 1]],
-         face[k[c] : k[c + 1]], rng[k[c] : k[c + 1]])
+        (cent[b[c] : b[c + 1]], refs[b[c] : b[c + 1]], idx[k[c] : k[c + 1]])
         for c in range(len(clusters))
-    ]  # fmt: skip
+    ]
     return sets, (face, rng, kb)
 
 

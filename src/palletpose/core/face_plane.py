@@ -25,6 +25,7 @@ __all__ = [
     "face_threshold",
     "fit_face_planes",
     "fit_face_planes_each",
+    "fit_face_planes_packed",
     "fit_line_lsq",
 ]
 
@@ -177,12 +178,10 @@ def fit_face_planes_each(
     config: FaceConfig,
     generator: np.random.Generator,
     min_span_m: float = 0.2,
-    packed: tuple[NDArray, NDArray, NDArray] | None = None,
 ) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
     """:func:`fit_face_planes` on each candidate in turn (``levels[i]``, ``rngs[i]``), drawing
     from ``generator`` in that order: the same planes and notes, in one compiled call where
-    numba is (per call, numba types a Generator argument in Python). ``packed``: the
-    candidates' levels and ranges already concatenated, with their bounds."""
+    numba is (per call, numba types a Generator argument in Python)."""
     compiled = _k.HAVE_NUMBA and all(
         lv.dtype == np.float32 and np.asarray(r).dtype == np.float32
         for lv, r in zip(levels, rngs, strict=True)
@@ -192,13 +191,27 @@ def fit_face_planes_each(
             fit_face_planes(lv, r, viewpoint_ab, config, generator, min_span_m)
             for lv, r in zip(levels, rngs, strict=True)
         ]
+    bounds = np.zeros(len(levels) + 1, np.int64)
+    np.cumsum([len(lv) for lv in levels], out=bounds[1:])
+    return fit_face_planes_packed(
+        np.concatenate(levels), np.concatenate(rngs), bounds, viewpoint_ab, config, generator,
+        min_span_m,
+    )  # fmt: skip
+
+
+def fit_face_planes_packed(
+    level_all: NDArray[np.float32],
+    rng_all: NDArray[np.float32],
+    bounds: NDArray[np.int64],
+    viewpoint_ab: F64,
+    config: FaceConfig,
+    generator: np.random.Generator,
+    min_span_m: float = 0.2,
+) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
+    """:func:`fit_face_planes_each` (compiled; numba needed) of candidates given concatenated:
+    candidate i's levels and ranges are ``level_all[bounds[i]:bounds[i + 1]]`` and
+    ``rng_all[...]``, float32."""
     min_len = min(0.1, 0.5 * min_span_m)
-    if packed is not None:
-        level_all, rng_all, bounds = packed
-    else:
-        bounds = np.zeros(len(levels) + 1, np.int64)
-        np.cumsum([len(lv) for lv in levels], out=bounds[1:])
-        level_all, rng_all = np.concatenate(levels), np.concatenate(rngs)
     normals, offsets, angles, flat, fb, kinds, values, n_planes, n_notes = _k.face_planes_each(
         np.ascontiguousarray(level_all),
         np.ascontiguousarray(rng_all),
