@@ -302,8 +302,8 @@ class ViewSmear:
     def quantized(self, cell: float) -> tuple[int, int, int]:
         """Band widths in cells, rounded up to a few levels so that template maps are built
         once per level and reused frame after frame."""
-        dh = _level(int(np.ceil(self.dh / cell - 0.25)))
-        ds = _level(int(np.ceil(self.ds / cell - 0.25)))
+        dh = _level(math.ceil(self.dh / cell - 0.25))
+        ds = _level(math.ceil(self.ds / cell - 0.25))
         return dh, ds, self.side if ds else 1
 
 
@@ -447,7 +447,7 @@ def _pack(kernels: list[_Kernel]) -> _PackedKernels:
 # The kernels of a whole template list for one grid shape and view level, in one lookup.
 # The templates live in the value, so their ids cannot be reused while it does.
 _LIST_KERNELS: dict[
-    tuple, tuple[tuple[FaceTemplate, ...], list[_Kernel], _PackedKernels | None]
+    tuple, tuple[tuple[FaceTemplate, ...], list[_Kernel], _PackedKernels | None, int]
 ] = {}
 
 
@@ -457,22 +457,30 @@ def _kernels_of(
     nrow: int,
     ignore_below: float,
     view: ViewSmear | None,
-) -> tuple[list[_Kernel], _PackedKernels | None]:
-    """The kernels of ``templates`` at the grid shape and view level, and their packed table
-    (None when the list is empty), from one cache lookup."""
+) -> tuple[list[_Kernel], _PackedKernels | None, int]:
+    """The kernels of ``templates`` at the grid shape and view level, their packed table
+    (None when the list is empty), and the columns templates may hang out of a grid by
+    (``_template_pad``), from one cache lookup."""
     q = view.quantized(cell) if view is not None else (0, 0, 1)
     key = (tuple(id(t) for t in templates), cell, nrow, ignore_below, q)
     hit = _LIST_KERNELS.get(key)
     if hit is None:
         hit = _LIST_KERNELS[key] = _list_entry(templates, cell, nrow, ignore_below, q)
-    return hit[1], hit[2]
+    return hit[1], hit[2], hit[3]
+
+
+def _template_pad(templates: list[FaceTemplate], cell: float) -> int:
+    """Columns by which templates may hang out of the grid (a pallet half out of view):
+    the widest one's width in cells."""
+    return max((math.ceil(t.width / cell - 1e-9) for t in templates), default=0)
 
 
 def _list_entry(
     templates: list[FaceTemplate], cell: float, nrow: int, ignore_below: float, q: tuple
-) -> tuple[tuple[FaceTemplate, ...], list[_Kernel], _PackedKernels | None]:
+) -> tuple[tuple[FaceTemplate, ...], list[_Kernel], _PackedKernels | None, int]:
     kernels = [_kernel_at(t, cell, nrow, ignore_below, q) for t in templates]
-    return tuple(templates), kernels, _pack(kernels) if kernels else None
+    pad = _template_pad(templates, cell)
+    return tuple(templates), kernels, _pack(kernels) if kernels else None, pad
 
 
 def _clear_template_caches() -> None:
@@ -1027,11 +1035,10 @@ def match_templates(
     cands: list[tuple[float, int, int, float, float]] = []  # (rank, template, offset, ag, cov)
     per_t: list[tuple[F64, F64]] = []
     # Templates may hang out of the grid (a pallet half out of view) by up to their width.
-    pad = max((math.ceil(t.width / grid.cell - 1e-9) for t in templates), default=0)
+    kernels, packed, pad = _kernels_of(templates, grid.cell, nrow, config.ignore_below_m, view)
     integrals = _grid_integrals(grid, nrow, pad)
     ncol = grid.solid.shape[1] + 2 * pad
     radius = max(2, round(0.05 / grid.cell))
-    kernels, packed = _kernels_of(templates, grid.cell, nrow, config.ignore_below_m, view)
     if _k.HAVE_NUMBA and packed is not None:
         # Every distinct kernel scored and ranked in one compiled call.
         I_a, I_k = integrals
