@@ -2579,29 +2579,27 @@ if HAVE_NUMBA:
             org = np.array([org[0] - n[0] * k, org[1] - n[1] * k])
         return True, n, off, org, sigma, count
 
+    @njit_inline
+    def _polish_flag(ad, hi, si, t, W, h_lo, h_max, s0, s1):  # pragma: no cover - compiled
+        """One sample's ``_polish_flags`` value from its |distance| ``ad``, height ``hi``,
+        lateral ``si`` and threshold ``t`` (without branches)."""
+        can = (
+            (ad <= W + 0.05)
+            & (hi >= h_lo - 0.03)
+            & (hi <= h_max + 0.03)
+            & (si >= s0 - 0.05)
+            & (si <= s1 + 0.05)
+        )
+        on = (ad <= W) & (hi >= h_lo) & (hi <= h_max) & (si >= s0) & (si <= s1) & (ad <= t)
+        return np.int8(can) + np.int8(can & on)
+
     @njit_exact_vec
     def _polish_flags(s, h, dist, t_model, W, h_lo, h_max, s0, s1, flag):  # pragma: no cover
         """``polish_face``'s first selection without branches: 1 for a sample that can
         matter (within the window and the face's extent, with margins), 2 for one the
         first fit takes (within them without the margins and within its threshold)."""
         for i in range(len(s)):
-            ad = abs(dist[i])
-            can = (
-                (ad <= W + 0.05)
-                & (h[i] >= h_lo - 0.03)
-                & (h[i] <= h_max + 0.03)
-                & (s[i] >= s0 - 0.05)
-                & (s[i] <= s1 + 0.05)
-            )
-            on = (
-                (ad <= W)
-                & (h[i] >= h_lo)
-                & (h[i] <= h_max)
-                & (s[i] >= s0)
-                & (s[i] <= s1)
-                & (ad <= t_model[i])
-            )
-            flag[i] = np.int8(can) + np.int8(can & on)
+            flag[i] = _polish_flag(abs(dist[i]), h[i], s[i], t_model[i], W, h_lo, h_max, s0, s1)
 
     @njit_exact_vec
     def _polish_flags_ranges(
@@ -2612,23 +2610,7 @@ if HAVE_NUMBA:
         for i in range(len(s)):
             t = _face_threshold(np.float64(rng[i]), inlier_m, quad, t_max)
             t = t_med if missing[i] else t
-            ad = abs(dist[i])
-            can = (
-                (ad <= W + 0.05)
-                & (h[i] >= h_lo - 0.03)
-                & (h[i] <= h_max + 0.03)
-                & (s[i] >= s0 - 0.05)
-                & (s[i] <= s1 + 0.05)
-            )
-            on = (
-                (ad <= W)
-                & (h[i] >= h_lo)
-                & (h[i] <= h_max)
-                & (s[i] >= s0)
-                & (s[i] <= s1)
-                & (ad <= t)
-            )
-            flag[i] = np.int8(can) + np.int8(can & on)
+            flag[i] = _polish_flag(abs(dist[i]), h[i], s[i], t, W, h_lo, h_max, s0, s1)
 
     @njit_exact_vec
     def _polish_on_face(la, lb, lh, lm, pl, h_lo, h_max, s0, s1, onf):  # pragma: no cover
