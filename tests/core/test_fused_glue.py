@@ -401,6 +401,12 @@ def test_floor_samples_as_the_sample_and_its_range_order(frames):
 
     cfg = FloorConfig()
     seen = {"all": 0, "drawn": 0, "none": 0}
+    # A draw smaller than min_inliers: no order, and the drawn samples (not all the pixels).
+    small = FloorConfig(sample_points=150, min_inliers=200)
+    prep = prepare_frame(frames[0].depth, PointsConfig())
+    pts, ranged = F._sampled_and_ranged(prep, small, np.random.default_rng(3))
+    assert ranged is None and len(pts) == 150
+    assert _same(pts, F._sample_floor_points(prep, small, np.random.default_rng(3)))
     for i, f in enumerate(frames):
         depth = f.depth.depth.copy()
         if i % 3 == 1:  # sparse: fewer valid lattice pixels than samples

@@ -176,11 +176,10 @@ def _sampled_and_ranged(
         if len(pts) < max(3, config.min_inliers):
             return pts, None
         return pts, _ranged(pts, frame.viewpoint, config)
-    rr, cc = _floor_lattice(frame, config)
-    pick = np.empty(0, np.int64)
-    if len(rr) > config.sample_points:
-        pick = rng.choice(len(rr), config.sample_points, replace=False)
+    rr, cc, pick = _floor_draw(frame, config, rng)
     if (len(pick) or len(rr)) < max(3, config.min_inliers):
+        if len(pick):
+            rr, cc = rr[pick], cc[pick]
         return _k.pixel_points(frame.depth, *frame.slopes(), rr, cc), None
     pts, rng_pts, thresh, order, pts_r, rng_r, thr_r = _k.floor_samples(
         frame.depth,
@@ -193,6 +192,17 @@ def _sampled_and_ranged(
         float(config.inlier_quadratic),
     )
     return pts, ((rng_pts, thresh), (order, pts_r, rng_r, thr_r))
+
+
+def _floor_draw(
+    frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
+) -> tuple[NDArray, NDArray, NDArray]:
+    """The lattice's valid pixels (rows, columns) and the draw of ``sample_points`` of them,
+    as indices into those (empty when there are no more than that: all are taken)."""
+    rr, cc = _floor_lattice(frame, config)
+    if len(rr) > config.sample_points:
+        return rr, cc, rng.choice(len(rr), config.sample_points, replace=False)
+    return rr, cc, np.empty(0, np.int64)
 
 
 def _floor_lattice(frame: PreparedFrame, config: FloorConfig) -> tuple[NDArray, NDArray]:
@@ -212,9 +222,8 @@ def _sample_floor_points(
 ) -> NDArray:
     if frame.organized:
         # A regular lattice over the lower rows, then a random subset of the valid pixels.
-        rr, cc = _floor_lattice(frame, config)
-        if len(rr) > config.sample_points:
-            pick = rng.choice(len(rr), config.sample_points, replace=False)
+        rr, cc, pick = _floor_draw(frame, config, rng)
+        if len(pick):
             rr, cc = rr[pick], cc[pick]
         if _k.HAVE_NUMBA:
             assert frame.rays is not None

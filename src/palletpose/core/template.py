@@ -63,6 +63,18 @@ class FaceFrame:
     def lateral(self) -> F64:
         return np.array([self.normal[1], -self.normal[0]])
 
+    def kernel_args(self, viewpoint: F64) -> tuple[F64, F64, float, F64, F64, float]:
+        """The viewpoint and the plane as the compiled evidence kernels take them: (viewpoint,
+        normal, offset, origin, lateral, reference), float64."""
+        return (
+            np.asarray(viewpoint, np.float64),
+            np.asarray(self.normal, np.float64),
+            float(self.offset),
+            np.asarray(self.origin_ab, np.float64),
+            np.asarray(self.lateral, np.float64),
+            float(self.reference),
+        )
+
     def point(self, s: float, h: float) -> F64:
         """Level coordinates of face point (s, h above the reference)."""
         # origin + lateral * s in Python floats: the same products and sums as numpy's.
@@ -115,15 +127,7 @@ def ray_crossings(
     """Crossing of each viewpoint→point ray with the face plane, and the point's distance."""
     contiguous = level.flags.c_contiguous or level.flags.f_contiguous
     if _k.HAVE_NUMBA and level.dtype == np.float32 and contiguous:
-        s, h, d = _k.ray_crossings(
-            level,
-            np.asarray(viewpoint, np.float64),
-            np.asarray(face.normal, np.float64),
-            float(face.offset),
-            np.asarray(face.origin_ab, np.float64),
-            np.asarray(face.lateral, np.float64),
-            float(face.reference),
-        )
+        s, h, d = _k.ray_crossings(level, *face.kernel_args(viewpoint))
         return Evidence(s, h, d, rng, level, missing)
     n = face.normal.astype(np.float32)
     off = np.float32(face.offset)
