@@ -1456,6 +1456,40 @@ def test_face_voxel_span_matches_numpy():
         assert tuple(float(x) for x in got) == want, trial
 
 
+def test_widest_band_gap_matches_the_sorted_steps(monkeypatch):
+    # The kernel finds the widest step by buckets, not by sorting: the same value on values
+    # with duplicates, all equal, a few, clustered far apart, tiny and huge spreads.
+    from palletpose.core import detector as D
+
+    rng = np.random.default_rng(5)
+    cases = 0
+    for trial in range(3000):
+        n = int(rng.integers(0, 300))
+        kind = trial % 6
+        if kind == 0:
+            s = rng.normal(0.0, 1.0, n)
+        elif kind == 1:
+            s = np.round(rng.uniform(-1.0, 1.0, n), 2)  # many equal values
+        elif kind == 2:
+            s = rng.uniform(-1.0, 1.0, n) * 10.0 ** float(rng.integers(-9, 9))
+        elif kind == 3:
+            s = np.full(n, 0.37) + (rng.random(n) < 0.1) * 1e-12  # (nearly) all equal
+        elif kind == 4:
+            s = np.concatenate([rng.uniform(0, 1, n // 2), rng.uniform(5, 6, n - n // 2)])
+        else:
+            s = rng.uniform(-0.7, 0.7, n)
+        h = rng.uniform(0.0, 0.12, n).astype(np.float32)
+        for dt in (np.float64, np.float32):
+            sd = s.astype(dt)
+            got = K.widest_band_gap(sd, h, np.float32(0.03), np.float32(0.09))
+            monkeypatch.setattr(K, "HAVE_NUMBA", False)
+            want = D._widest_pocket_gap(sd, h)  # the numpy path: sorted steps
+            monkeypatch.setattr(K, "HAVE_NUMBA", True)
+            assert got == want, (trial, dt)
+            cases += np.isfinite(want)
+    assert cases > 4000  # most draws have two or more values in the band
+
+
 def test_floor_refinement_without_inliers_gives_nan_not_an_error(monkeypatch):
     # A tracked floor far from every sample: no inliers. The refit is undefined (NaN), which
     # the tracker reports as a lost track; the compiled fit must not raise on it.

@@ -3390,7 +3390,11 @@ if HAVE_NUMBA:
     @njit
     def widest_band_gap(s, h, lo, hi):  # pragma: no cover - compiled
         """``detector._widest_pocket_gap``: widest step between sorted ``s`` of the samples
-        with ``lo <= h <= hi`` (inf with fewer than two)."""
+        with ``lo <= h <= hi`` (inf with fewer than two), without the sort: the m values in
+        m equal buckets over their range, the widest step is between a bucket's greatest
+        and the next filled one's least (the same two values a sort puts side by side, and
+        the same subtraction). A step within one bucket is at most its width, (max - min) /
+        m, less than the widest, which is at least (max - min) / (m - 1)."""
         m = 0
         for i in range(len(h)):
             if h[i] >= lo and h[i] <= hi:
@@ -3403,12 +3407,31 @@ if HAVE_NUMBA:
             if h[i] >= lo and h[i] <= hi:
                 v[j] = s[i]
                 j += 1
-        v.sort()
-        best = v[1] - v[0]
-        for i in range(2, m):
-            d = v[i] - v[i - 1]
-            if d > best:
-                best = d
+        v_lo = v[0]
+        v_hi = v[0]
+        for i in range(m):
+            v_lo = min(v_lo, v[i])
+            v_hi = max(v_hi, v[i])
+        if not v_hi > v_lo:
+            return 0.0  # all equal: every step is zero
+        scale = np.float64(m) / (np.float64(v_hi) - np.float64(v_lo))
+        b_lo = np.full(m, v_hi)
+        b_hi = np.full(m, v_lo)
+        filled = np.zeros(m, np.bool_)
+        for i in range(m):
+            x = v[i]
+            b = min(int((np.float64(x) - np.float64(v_lo)) * scale), m - 1)
+            b_lo[b] = min(b_lo[b], x)
+            b_hi[b] = max(b_hi[b], x)
+            filled[b] = True
+        best = v[0] - v[0]  # zero, in the values' type
+        prev = b_hi[0]  # bucket 0 holds the least value
+        for b in range(1, m):
+            if filled[b]:
+                d = b_lo[b] - prev
+                if d > best:
+                    best = d
+                prev = b_hi[b]
         return float(best)
 
     @njit

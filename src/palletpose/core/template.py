@@ -630,12 +630,13 @@ def rail_gap(grid: EvidenceGrid, tmpl: FaceTemplate, s_center: float, h_lo: floa
         return RailGap(0.0)
     c = grid.cell
     ncol = grid.solid.shape[1]
-    k0 = max(0, int(np.floor((s_center - tmpl.width / 2 - grid.s0) / c)))
-    k1 = min(ncol, int(np.ceil((s_center + tmpl.width / 2 - grid.s0) / c)))
+    # (math's floor and ceil: numpy's on a scalar cost a ufunc call each, same values)
+    k0 = max(0, math.floor((s_center - tmpl.width / 2 - grid.s0) / c))
+    k1 = min(ncol, math.ceil((s_center + tmpl.width / 2 - grid.s0) / c))
     best = RailGap(0.0)
     for h0, h1 in tmpl.rails:
-        r0 = max(int(np.ceil(max(h0, h_lo) / c - 1e-9)), 0)
-        r1 = min(int(np.floor(h1 / c + 1e-9)), grid.solid.shape[0])
+        r0 = max(math.ceil(max(h0, h_lo) / c - 1e-9), 0)
+        r1 = min(math.floor(h1 / c + 1e-9), grid.solid.shape[0])
         if r1 <= r0 or k1 <= k0:
             continue
         if _k.HAVE_NUMBA:
