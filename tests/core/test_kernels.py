@@ -1490,6 +1490,30 @@ def test_widest_band_gap_matches_the_sorted_steps(monkeypatch):
     assert cases > 4000  # most draws have two or more values in the band
 
 
+def test_hinted_median_is_numpys_median_whatever_the_hint():
+    # The floor noise brackets its medians by the last round's: any bracket (holding the
+    # middle, missing it, empty, NaN) gives the unbracketed selection's value (np.median's,
+    # and numba's median where a value is NaN), and the values are not reordered.
+    rng = np.random.default_rng(11)
+    for trial in range(4000):
+        n = int(rng.integers(1, 600))
+        a = rng.normal(0.0, 0.003, n)
+        if trial % 4 == 1:
+            a = np.round(a, 4)  # ties across the bracket's ends
+        if trial % 97 == 0:
+            a[int(rng.integers(0, n))] = np.nan
+        want = K._median_scratch(a.copy())
+        if not np.isnan(a).any():
+            assert want == np.median(a), trial
+        c = float(rng.normal(np.median(a[np.isfinite(a)]) if np.isfinite(a).any() else 0, 0.002))
+        w = float(rng.choice([0.0, 1e-5, 5e-4, 2e-3, 1.0]))
+        lo, hi = (np.nan, np.nan) if trial % 13 == 0 else (c - w, c + w)
+        kept = a.copy()
+        got = K._median_hinted(a, lo, hi, np.empty(n))
+        assert (got == want) or (np.isnan(got) and np.isnan(want)), trial
+        assert np.array_equal(a, kept, equal_nan=True), trial
+
+
 def test_floor_refinement_without_inliers_gives_nan_not_an_error(monkeypatch):
     # A tracked floor far from every sample: no inliers. The refit is undefined (NaN), which
     # the tracker reports as a lost track; the compiled fit must not raise on it.

@@ -277,6 +277,52 @@ if HAVE_NUMBA:
         return (m + b) / 2
 
     @njit
+    def _median_within(a, lo, hi, buf):  # pragma: no cover - compiled
+        """``np.median(a)`` when its middle value(s) lie in [lo, hi]: one pass copies the
+        values there into ``buf`` (``a`` is not reordered) and counts those below, the
+        selection runs on the copies. Returns (settled, value); not settled (the middle
+        outside the bounds, NaN bounds or values) the caller takes ``_median_scratch``."""
+        n = len(a)
+        if n == 0 or not (lo <= hi):
+            return False, 0.0
+        below = 0
+        above = 0
+        nm = 0
+        for i in range(n):
+            v = a[i]
+            buf[nm] = v
+            nm += (v >= lo) & (v <= hi)
+            below += v < lo
+            above += v > hi
+        if below + nm + above != n:
+            return False, 0.0  # NaN among the values: np.median's NaN, from the caller
+        k = n >> 1
+        even = (n & 1) == 0
+        r = k - below
+        if r < (1 if even else 0) or r >= nm:
+            return False, 0.0
+        mid = buf[:nm]
+        settled, b = _select_scratch(mid, r)
+        if not settled:
+            return False, 0.0
+        if not even:
+            return True, b
+        top = mid[0]
+        for i in range(1, r):
+            if mid[i] > top:
+                top = mid[i]
+        return True, (top + b) / 2
+
+    @njit
+    def _median_hinted(a, lo, hi, buf):  # pragma: no cover - compiled
+        """``np.median(a)`` (``a`` unchanged), first within the bounds [lo, hi] of a hint
+        (``_median_within``; NaN bounds: no hint), else ``_median_scratch`` of a copy."""
+        settled, v = _median_within(a, lo, hi, buf)
+        if settled:
+            return v
+        return _median_scratch(a.copy())
+
+    @njit
     def count_valid(d, limit):  # pragma: no cover - compiled
         """Pixels of ``d`` in (0, inf), counted row by row until there are ``limit``: from
         the bottom row up, where a camera sees the floor (the top rows often see nothing)."""
@@ -1015,7 +1061,12 @@ if HAVE_NUMBA:
         return True, s2, h2, d2, g, lv, miss, pst, nf, of, og, sigma, S, B, Bd, Bw, opening
 
     @njit
-    def _floor_noise(res, rng, mask):  # pragma: no cover - compiled
+    def _floor_noise(res, rng, mask, hint):  # pragma: no cover - compiled
+        """The floor's height noise c0 + c2 z² from the residuals ``res`` of the samples under
+        ``mask`` (in range order): the MAD of each of 6 equal range bins, regressed on their
+        mean squared range. ``hint`` (6 × 2: each bin's median and MAD of the last call, NaN
+        for none) brackets the medians' selections and is updated: the refinement's rounds
+        and seeds move them by a fraction of a MAD (the values are np.median's either way)."""
         # The masked residuals and ranges in one pass without a branch (each written, kept by
         # the count): the inliers are scattered, and a branch on each mispredicted.
         N = len(mask)
@@ -1033,10 +1084,20 @@ if HAVE_NUMBA:
         per = m // 6
         x = np.empty(6)
         ss = np.empty(6)
+        buf = np.empty(per)
+        dev = np.empty(per)
         for b in range(6):
             rb = r[b * per : (b + 1) * per]
-            med = _median_scratch(rb.copy())
-            ss[b] = 1.4826 * _median_scratch(np.abs(rb - med))
+            h_med = hint[b, 0]
+            h_mad = hint[b, 1]
+            w = 0.5 * h_mad + 1e-6
+            med = _median_hinted(rb, h_med - w, h_med + w, buf)
+            for i in range(per):
+                dev[i] = abs(rb[i] - med)
+            mad = _median_hinted(dev, 0.75 * h_mad - 1e-7, 1.25 * h_mad + 1e-7, buf)
+            hint[b, 0] = med
+            hint[b, 1] = mad
+            ss[b] = 1.4826 * mad
             zb = z[b * per : (b + 1) * per].mean()
             x[b] = zb * zb
         xm = x.mean()
@@ -1045,6 +1106,11 @@ if HAVE_NUMBA:
         c2 = ((x - xm) * (ss - sm)).sum() / sxx if sxx > 0 else 0.0
         c0 = sm - c2 * xm
         return max(0.0, c0), max(0.0, c2)
+
+    @njit
+    def _no_hint():  # pragma: no cover - compiled
+        """A ``_floor_noise`` hint that brackets nothing."""
+        return np.full((6, 2), np.nan)
 
     @njit_vec
     def _floor_lsq_soa(px, py, pz, mask, w, up):  # pragma: no cover - compiled
@@ -1137,7 +1203,7 @@ if HAVE_NUMBA:
         return _floor_lsq_soa(px, py, pz, mask, w, up)
 
     @njit
-    def _floor_refine_from(px, py, pz, rng, thresh, mask, w, n, off, up):  # pragma: no cover
+    def _floor_refine_from(px, py, pz, rng, thresh, mask, w, n, off, up, hint):  # pragma: no cover
         """``refine_floor`` after its first fit (n, off) on ``mask``: three rounds of
         tightening to the measured noise and reweighting (``mask`` and ``w`` updated), then
         the final plane; (normal, offset, c0, c2) with the noise that set the last mask."""
@@ -1150,7 +1216,7 @@ if HAVE_NUMBA:
                 n, off = _floor_lsq_soa(px, py, pz, mask, w, up)
             for i in range(N):
                 res[i] = px[i] * n[0] + py[i] * n[1] + pz[i] * n[2] + off
-            c0, c2 = _floor_noise(res, rng, mask)
+            c0, c2 = _floor_noise(res, rng, mask, hint)
             cnt = _floor_tighten(res, rng, thresh, c0, c2, mask, w)
             if cnt < 3:
                 for i in range(N):
@@ -1169,21 +1235,27 @@ if HAVE_NUMBA:
         mask = np.empty(N, np.bool_)
         w = np.ones(N)
         n, off = _floor_first_fit(px, py, pz, thresh, n0, off0, up, mask, w)
-        n, off, c0, c2 = _floor_refine_from(px, py, pz, rng, thresh, mask, w, n, off, up)
+        hint = _no_hint()
+        n, off, c0, c2 = _floor_refine_from(px, py, pz, rng, thresh, mask, w, n, off, up, hint)
         f0 = f2 = np.nan
         if final:
-            f0, f2 = floor_final_noise(pts, rng, mask, n, off)
+            f0, f2 = _final_noise(pts, rng, mask, n, off, hint)
         return n, off, mask, c0, c2, f0, f2
 
     @njit
     def floor_final_noise(pts, rng, mask, n, off):  # pragma: no cover - compiled
         """``refine_floor``'s noise about its final plane (n, off) on its inliers."""
+        return _final_noise(pts, rng, mask, n, off, _no_hint())
+
+    @njit
+    def _final_noise(pts, rng, mask, n, off, hint):  # pragma: no cover - compiled
+        """``floor_final_noise`` with the refinement's ``hint`` (``_floor_noise``)."""
         N = pts.shape[0]
         res = np.empty(N)
         a0, a1, a2 = n[0], n[1], n[2]
         for i in range(N):
             res[i] = pts[i, 0] * a0 + pts[i, 1] * a1 + pts[i, 2] * a2 + off
-        return _floor_noise(res, rng, mask)
+        return _floor_noise(res, rng, mask, hint)
 
     @njit
     def floor_noise_about(pts, rng, thresh, n, off):  # pragma: no cover - compiled
@@ -1197,8 +1269,9 @@ if HAVE_NUMBA:
             res[i] = pts[i, 0] * n[0] + pts[i, 1] * n[1] + pts[i, 2] * n[2] + off
             mask[i] = abs(res[i]) <= thresh[i]
         tight = np.empty(N, np.bool_)
+        hint = _no_hint()
         for _ in range(3):
-            c0, c2 = _floor_noise(res, rng, mask)
+            c0, c2 = _floor_noise(res, rng, mask, hint)
             cnt = 0
             for i in range(N):
                 sig = c0 + c2 * rng[i] * rng[i]
@@ -1207,7 +1280,7 @@ if HAVE_NUMBA:
             if cnt < 3:
                 break
             mask[:] = tight
-        c0, c2 = _floor_noise(res, rng, mask)
+        c0, c2 = _floor_noise(res, rng, mask, hint)
         cnt = 0
         ss = 0.0
         for i in range(N):
@@ -1308,6 +1381,7 @@ if HAVE_NUMBA:
         S0 = len(seeds)
         N = pts.shape[0]
         px, py, pz = _coordinates(pts)
+        hint = _no_hint()  # the noise's bin medians, round to round and seed to seed
         normals = np.empty((S0, 3))
         offsets = np.empty(S0)
         masks = np.empty((S0, N), np.bool_)
@@ -1333,7 +1407,7 @@ if HAVE_NUMBA:
                 continue
             fits[S] = nn
             heights[S] = h
-            nn, oo, a0, a2 = _floor_refine_from(px, py, pz, rng, thresh, mask, w, nn, oo, up)
+            nn, oo, a0, a2 = _floor_refine_from(px, py, pz, rng, thresh, mask, w, nn, oo, up, hint)
             normals[S] = nn
             offsets[S] = oo
             masks[S] = mask
@@ -1360,7 +1434,7 @@ if HAVE_NUMBA:
             )
             if hk > hp + 0.05 and par >= cos_par and scores[k] >= 0.3 * scores[pick]:
                 pick = k
-        f0, f2 = floor_final_noise(pts, rng, masks[pick], normals[pick], offsets[pick])
+        f0, f2 = _final_noise(pts, rng, masks[pick], normals[pick], offsets[pick], hint)
         out = np.zeros(N, np.bool_)
         for i in range(N):
             out[order[i]] = masks[pick, i]
