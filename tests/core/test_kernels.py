@@ -794,7 +794,7 @@ def test_bracketed_median_falls_back_when_the_median_escapes_the_bracket():
             v = x.astype(dtype)
             assert float(K.median(v)) == float(np.median(v)), (i, dtype)
             a = v.copy()
-            settled, got = K._median_bracketed(a, len(v) >> 1, len(v) % 2 == 0)
+            settled, got = K._median_bracketed(a)
             assert np.array_equal(np.sort(a), np.sort(v)), i  # values kept (a permutation)
             if settled:
                 assert float(got) == float(np.median(v)), (i, dtype)
@@ -1493,7 +1493,7 @@ def test_widest_band_gap_matches_the_sorted_steps(monkeypatch):
 def test_hinted_median_is_numpys_median_whatever_the_hint():
     # The floor noise brackets its medians by the last round's: any bracket (holding the
     # middle, missing it, empty, NaN) gives the unbracketed selection's value (np.median's,
-    # and numba's median where a value is NaN), and the values are not reordered.
+    # and numba's median where a value is NaN), and the values are kept (reordered).
     rng = np.random.default_rng(11)
     for trial in range(4000):
         n = int(rng.integers(1, 600))
@@ -1509,9 +1509,9 @@ def test_hinted_median_is_numpys_median_whatever_the_hint():
         w = float(rng.choice([0.0, 1e-5, 5e-4, 2e-3, 1.0]))
         lo, hi = (np.nan, np.nan) if trial % 13 == 0 else (c - w, c + w)
         kept = a.copy()
-        got = K._median_hinted(a, lo, hi, np.empty(n))
+        got = K._median_hinted(a, lo, hi)
         assert (got == want) or (np.isnan(got) and np.isnan(want)), trial
-        assert np.array_equal(a, kept, equal_nan=True), trial
+        assert np.array_equal(np.sort(a), np.sort(kept), equal_nan=True), trial
 
 
 def test_floor_refinement_without_inliers_gives_nan_not_an_error(monkeypatch):

@@ -208,25 +208,15 @@ if HAVE_NUMBA:
         return True, a[k]
 
     @njit
-    def _median_bracketed(a, k, even):  # pragma: no cover - compiled
-        """The median (rank k; with ``even`` the mean of ranks k - 1 and k) from the values
-        between two pivots taken from a strided sample of 64: one pass keeps the values
-        between them (a quarter, typically) and the selection runs on those. Returns
-        (settled, value); not settled (the median outside the bracket, 1 call in ~20, or
-        all values equal) the caller selects on all. Reorders ``a``."""
+    def _median_within(a, lo, hi):  # pragma: no cover - compiled
+        """``np.median(a)`` of values without NaN when its middle value(s) lie in [lo, hi]:
+        one pass swaps the values there to the front of ``a`` (branch-free, as the
+        partitions; ``a`` keeps its values, reordered) and counts those below, the selection
+        runs on them. Returns (settled, value); not settled (the middle outside the bounds,
+        NaN bounds) the caller selects on all."""
         n = len(a)
-        m = 64
-        step = n // m
-        smp = np.empty(m)
-        for t in range(m):
-            smp[t] = a[t * step + (step >> 1)]
-        c = (k * m) // n
-        i_lo = max(c - 8, 0)
-        i_hi = min(c + 8, m - 1)
-        _, lo = _select_scratch(smp, i_lo)
-        _, hi = _select_scratch(smp[i_lo:], i_hi - i_lo)
-        # Swap the values in [lo, hi] to the front of ``a`` (branch-free, as the partitions;
-        # the values stay those of ``a`` for the caller's fallback), counting those below lo.
+        if n == 0 or not (lo <= hi):
+            return False, 0.0
         below = 0
         nm = 0
         for i in range(n):
@@ -235,8 +225,10 @@ if HAVE_NUMBA:
             a[nm] = v
             nm += (v >= lo) & (v <= hi)
             below += v < lo
+        k = n >> 1
+        even = (n & 1) == 0
         r = k - below
-        if r < 1 or r >= nm:
+        if r < (1 if even else 0) or r >= nm:
             return False, 0.0
         mid = a[:nm]
         settled, b = _select_scratch(mid, r)
@@ -251,6 +243,27 @@ if HAVE_NUMBA:
         return True, (top + b) / 2
 
     @njit
+    def _median_bracketed(a):  # pragma: no cover - compiled
+        """``np.median(a)`` (``a`` has no NaN and 64 values or more) within two pivots
+        taken from a strided sample of 64 (``_median_within``: one pass swaps the values
+        between them, a quarter typically, to the front and the selection runs on those).
+        Returns (settled, value); not settled (the median outside the bracket, 1 call in ~20)
+        the caller selects on all (``a`` reordered)."""
+        n = len(a)
+        k = n >> 1
+        m = 64
+        step = n // m
+        smp = np.empty(m)
+        for t in range(m):
+            smp[t] = a[t * step + (step >> 1)]
+        c = (k * m) // n
+        i_lo = max(c - 8, 0)
+        i_hi = min(c + 8, m - 1)
+        _, lo = _select_scratch(smp, i_lo)
+        _, hi = _select_scratch(smp[i_lo:], i_hi - i_lo)
+        return _median_within(a, lo, hi)
+
+    @njit
     def _median_scratch(a):  # pragma: no cover - compiled
         """``np.median(a)`` (the same value, numba's expression for the mean of the middle
         two), reordering ``a``."""
@@ -262,7 +275,7 @@ if HAVE_NUMBA:
             return np.median(a)
         k = n >> 1
         if n >= 256:
-            settled, v = _median_bracketed(a, k, (n & 1) == 0)
+            settled, v = _median_bracketed(a)
             if settled:
                 return v
         settled, b = _select_scratch(a, k)
@@ -277,50 +290,17 @@ if HAVE_NUMBA:
         return (m + b) / 2
 
     @njit
-    def _median_within(a, lo, hi, buf):  # pragma: no cover - compiled
-        """``np.median(a)`` when its middle value(s) lie in [lo, hi]: one pass copies the
-        values there into ``buf`` (``a`` is not reordered) and counts those below, the
-        selection runs on the copies. Returns (settled, value); not settled (the middle
-        outside the bounds, NaN bounds or values) the caller takes ``_median_scratch``."""
-        n = len(a)
-        if n == 0 or not (lo <= hi):
-            return False, 0.0
-        below = 0
-        above = 0
-        nm = 0
-        for i in range(n):
-            v = a[i]
-            buf[nm] = v
-            nm += (v >= lo) & (v <= hi)
-            below += v < lo
-            above += v > hi
-        if below + nm + above != n:
-            return False, 0.0  # NaN among the values: np.median's NaN, from the caller
-        k = n >> 1
-        even = (n & 1) == 0
-        r = k - below
-        if r < (1 if even else 0) or r >= nm:
-            return False, 0.0
-        mid = buf[:nm]
-        settled, b = _select_scratch(mid, r)
-        if not settled:
-            return False, 0.0
-        if not even:
-            return True, b
-        top = mid[0]
-        for i in range(1, r):
-            if mid[i] > top:
-                top = mid[i]
-        return True, (top + b) / 2
-
-    @njit
-    def _median_hinted(a, lo, hi, buf):  # pragma: no cover - compiled
-        """``np.median(a)`` (``a`` unchanged), first within the bounds [lo, hi] of a hint
-        (``_median_within``; NaN bounds: no hint), else ``_median_scratch`` of a copy."""
-        settled, v = _median_within(a, lo, hi, buf)
+    def _median_hinted(a, lo, hi):  # pragma: no cover - compiled
+        """``_median_scratch(a)`` (``a`` reordered), first within the bounds [lo, hi] of a
+        hint (``_median_within``; NaN bounds: no hint). Values with a NaN go to
+        ``_median_scratch`` in their own order, as numba's median takes them."""
+        for i in range(len(a)):
+            if a[i] != a[i]:
+                return _median_scratch(a)
+        settled, v = _median_within(a, lo, hi)
         if settled:
             return v
-        return _median_scratch(a.copy())
+        return _median_scratch(a)
 
     @njit
     def count_valid(d, limit):  # pragma: no cover - compiled
@@ -1084,17 +1064,16 @@ if HAVE_NUMBA:
         per = m // 6
         x = np.empty(6)
         ss = np.empty(6)
-        buf = np.empty(per)
         dev = np.empty(per)
         for b in range(6):
             rb = r[b * per : (b + 1) * per]
             h_med = hint[b, 0]
             h_mad = hint[b, 1]
             w = 0.5 * h_mad + 1e-6
-            med = _median_hinted(rb, h_med - w, h_med + w, buf)
+            med = _median_hinted(rb, h_med - w, h_med + w)  # (reorders the bin)
             for i in range(per):
                 dev[i] = abs(rb[i] - med)
-            mad = _median_hinted(dev, 0.75 * h_mad - 1e-7, 1.25 * h_mad + 1e-7, buf)
+            mad = _median_hinted(dev, 0.75 * h_mad - 1e-7, 1.25 * h_mad + 1e-7)
             hint[b, 0] = med
             hint[b, 1] = mad
             ss[b] = 1.4826 * mad
