@@ -96,10 +96,10 @@ _RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended 
 # A weaker plane of a cluster parallel to a stronger one that was rejected, within this angle
 # and offset, whose voxels are spread (no face-wide window holds this share of them) and
 # sparse (fewer than this many a voxel column of its span) is that plane's depth-noise fringe.
-_FRINGE_MAX_ANGLE_COS = float(np.cos(np.radians(3.0)))
+_FRINGE_MAX_ANGLE_COS = float(np.cos(np.radians(4.0)))
 _FRINGE_MAX_OFFSET_M = 0.15
-_FRINGE_WINDOW_SHARE = 0.6
-_FRINGE_COLUMN_DENSITY = 0.6
+_FRINGE_WINDOW_SHARE = 0.75
+_FRINGE_COLUMN_DENSITY = 0.8
 _OPENING_BANDS = ((0.03, 0.05), (0.05, 0.09))  # m above the base: where every pocket is open
 _MIN_VOXEL_GAP_M = 0.07  # narrowest pocket any template has (half pallet 0.15) less voxels
 
@@ -852,10 +852,11 @@ def _noise_fringe(
     is taken, the voxels left in front of it and behind it form parallel planes of scattered
     voxels along the whole structure: each one costs a full face examination (metres wide) and
     never holds a pallet. A pallet face is compact: its plane's voxels lie within a face-wide
-    window (on the benchmark and range frames at least 79 % of them, 99 % at p1), or, a row of
-    faces, densely. So a plane parallel to a rejected one (within 3 deg and 15 cm) counts as
-    its fringe only when less than 60 % of its voxels fall in any window as wide as the widest
-    catalogue face and it has fewer than 0.6 voxels a voxel column of its span. On 234
+    window (of the planes that gave a detection on the benchmark frames at least 98 % of them,
+    on the range frames of ``benchmarks/range_reach.py`` at least 96 %), or, a row of faces,
+    densely. So a plane parallel to a rejected one (within 4 deg and 15 cm) counts as its
+    fringe only when less than 75 % of its voxels fall in any window as wide as the widest
+    catalogue face and it has fewer than 0.8 voxels a voxel column of its span. On 234
     simulated scenes of pallets before walls, single ones and rows of 2–4
     (``benchmarks/wall_fringe.py``), no detection changes.
     """
