@@ -90,7 +90,10 @@ _ON_DETECTED_SHARE = 0.8  # a plane this much inside a detected pallet is that p
 # a parallel layer of voxels 4-10 cm in front of it (flying pixels, noise), which the face
 # RANSAC leaves as a plane of its own; examined, it only finds the same face again.
 _ON_DETECTED_FRONT_M = 0.12
-_SETTLED_SCORE = 0.9  # template agreement of a detection that settles its body's planes
+# Template agreement of a detection that settles its body's planes (the default acceptance
+# score; 0.9 before): on the bench, grid, range, wall, protocol and real frames no weaker
+# plane inside an accepted reading whose width fits its type gave a better one.
+_SETTLED_SCORE = 0.8
 _OVERLAP_SHARE = 0.2  # coplanar faces overlapping sideways by more of the narrower: one face
 _RAIL_GAP_M = 0.05  # see-through across a full-width board: the face has ended there
 # A weaker plane of a cluster parallel to a stronger one that was rejected, within this angle
