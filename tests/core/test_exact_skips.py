@@ -83,6 +83,32 @@ def test_parallel_noise_layer_in_front_of_a_detected_face_is_not_examined(tof_fr
     assert sum(len(r.detections) for r in layered) >= 12
 
 
+def test_accepted_reading_below_0_9_settles_its_body_and_changes_no_detection(
+    tof_frames, monkeypatch
+):
+    # A reading accepted at 0.8-0.9 whose width fits its type settles the planes inside its
+    # body as a 0.9 one does: these frames hold one (0.865) with planes inside it, and
+    # examining those planes (settling only from 0.9) finds the same pallets.
+    settled_by: list[list[float]] = []
+    real = det_mod.PalletDetector._share_on_detected
+
+    def spy(self, lf, cent, dets):
+        share = real(self, lf, cent, dets)
+        if share >= det_mod._ON_DETECTED_SHARE:
+            settled_by.append([d.score for d in dets])
+        return share
+
+    monkeypatch.setattr(det_mod.PalletDetector, "_share_on_detected", spy)
+    settling = [PalletDetector().detect(f.depth) for f in tof_frames]
+    assert any(max(scores) < 0.9 for scores in settled_by), "no reading below 0.9 settled"
+    monkeypatch.setattr(det_mod, "_SETTLED_SCORE", 0.9)
+    examined = [PalletDetector().detect(f.depth) for f in tof_frames]
+    assert [_outcome(r)[0] for r in settling] == [_outcome(r)[0] for r in examined]
+    on = sum(j.reason.startswith(ON_DETECTED) for r in settling for j in r.rejected)
+    on_examined = sum(j.reason.startswith(ON_DETECTED) for r in examined for j in r.rejected)
+    assert on > on_examined
+
+
 def _match_record(m) -> tuple:
     return (
         m.template.pallet_type,

@@ -72,3 +72,20 @@ def test_pallet_before_a_noisy_wall_is_found_and_the_fringe_dropped(wall_x, pall
     assert err < 0.01
     fringes = [j for j in res.rejected if j.reason.startswith(FRINGE)]
     assert fringes and all(j.stage == "face_ransac" and j.value < j.threshold for j in fringes)
+
+
+def test_fringe_bounds_a_face_wide_window_share_and_a_tilt():
+    # 70 of 100 voxels within a face's width, the rest spread over metres: a fringe within
+    # 4 deg of the rejected wall (under 75 % in any face-wide window, under 0.8 a column);
+    # tilted 5 deg, or with 80 % in one window (as a face's plane holds 96 % or more), not.
+    rng = np.random.default_rng(5)
+    wall = _plane(0.0, 3.0)
+    b = np.concatenate(
+        [rng.uniform(-0.5, 0.5, 70), rng.uniform(-3.0, -1.5, 15), rng.uniform(1.5, 3.0, 15)]
+    )
+    spread = _voxels(2.95, b, rng)
+    share = _noise_fringe(_plane(3.5, 2.95), spread, [wall], 1.25)
+    assert share is not None and 0.6 < share < 0.75
+    assert _noise_fringe(_plane(5.0, 2.95), spread, [wall], 1.25) is None
+    b80 = np.concatenate([rng.uniform(-0.5, 0.5, 80), rng.uniform(1.5, 3.0, 20)])
+    assert _noise_fringe(_plane(3.5, 2.95), _voxels(2.95, b80, rng), [wall], 1.25) is None
