@@ -175,3 +175,23 @@ def test_a_face_alike_bounds_the_body_by_the_deepest_type(detector):
     assert detector._depth_by_face[("iso_1200x1000", "long")] == pytest.approx(1.0)
     assert detector._depth_by_face[("epal", "short")] == pytest.approx(1.2)
     assert detector._depth_by_face[("half_800x600", "short")] == pytest.approx(0.8)
+
+
+@pytest.mark.parametrize("loaded", [False, True])
+def test_loaded_non_catalogue_pallet_keeps_its_face_centre_height(detector, loaded):
+    # A 1.4 x 1.1 m block pallet no catalogue type fits, bare or with cartons flush on its
+    # deck: the size-agnostic reading's centre sits at the face's mid-height. Loaded, the
+    # face is solid up to the evidence grid's top; read up to there, its centre was 28 mm
+    # high.
+    from palletpose.catalogue import block_pallet
+
+    odd = block_pallet("odd_1400x1100", 1.4, 1.1, block_x=(0.15,) * 3, block_y=(0.15,) * 3)
+    pallet = PlacedPallet.facing(odd, "long", 2.0, -0.1, np.radians(-5.0))
+    boxes = props.carton_load(pallet, layers=2, face="long") if loaded else []
+    frame = _frame([pallet], boxes, seed=1, pitch=5.0)
+    result = detector.detect(frame.to_depth_frame(mount=False))
+    assert [d.pallet_type for d in result.detections] == ["generic"]
+    det = result.detections[0]
+    err = det.face_center - np.asarray(frame.gt[0]["face_center"])
+    assert abs(float(err @ det.floor_normal)) < 0.006  # height above the floor
+    assert np.linalg.norm(err) < 0.01

@@ -335,6 +335,13 @@ def test_generic_template_reads_an_unknown_block_face():
     t, s_center = found[0]
     assert t.width == pytest.approx(1.16, abs=0.02) and s_center == pytest.approx(0.05, abs=0.01)
     assert len(t.pockets) == 2 and t.height == pytest.approx(0.12, abs=0.011)
+    # A load flush on the deck: solid up to the grid's top, the deck's top unseen. The face
+    # is taken as tall as the catalogue's block faces, not as the grid.
+    loaded = solid.copy()
+    loaded[h_edges[1:] > face.height + 1e-9] = 1.0
+    grid = EvidenceGrid(loaded * 3, (1 - loaded) * 3, float(s_edges[0]), 0.01)
+    (t, _), *_ = generic_template(grid, TemplateConfig())
+    assert t.height == pytest.approx(0.144)
 
 
 def test_classify_weights_follow_the_noise():

@@ -1382,6 +1382,9 @@ def generic_template(
 
 
 _MAX_RECESS_M = 0.25  # deepest set-back of a middle support seen between two blocks
+# A size-agnostic face's height when its deck's top is not seen (solid up to the grid's top: a
+# load stands flush on it): the catalogue's block faces' (EPAL, ISO, half pallets).
+_NOMINAL_FACE_HEIGHT_M = 0.144
 GENERIC_WIDTH_M = (0.45, 1.7)  # outer width of a size-agnostic face read off the evidence
 
 
@@ -1444,7 +1447,11 @@ def _template_from_runs(
         return None  # nothing over the pockets: a gap between cartons, not a pallet
     h_pocket_lo = bottom * c if bottom > 0 else 0.0
     h_pocket_hi = top * c
+    # Solid to the grid's top: the deck's top is not seen (a load flush with the face); the
+    # height up to there would put the face centre centimetres high (2.8 cm on a 0.144 m face).
     height = deck_top * c
+    if deck_top >= nrow:
+        height = max(_NOMINAL_FACE_HEIGHT_M, h_pocket_hi + c)
     solids = [FaceRect(-width / 2, width / 2, h_pocket_hi, height)]
     if h_pocket_lo > 0:
         solids.append(FaceRect(-width / 2, width / 2, 0.0, h_pocket_lo))
