@@ -22,6 +22,15 @@ def tof_frames():
     return prepare_frames("tof", 16, seed=3).frames
 
 
+def _on_detected(results) -> int:
+    """Planes rejected as lying inside an already detected pallet, over ``results``."""
+    return sum(j.reason.startswith(ON_DETECTED) for r in results for j in r.rejected)
+
+
+def _detections(results) -> list:
+    return [_outcome(r)[0] for r in results]
+
+
 def _outcome(result):
     dets = [
         (d.pallet_type, d.face, np.round(d.T_camera_pallet, 9).tobytes()) for d in result.detections
@@ -76,10 +85,8 @@ def test_parallel_noise_layer_in_front_of_a_detected_face_is_not_examined(tof_fr
     layered = [PalletDetector().detect(f.depth) for f in tof_frames]
     monkeypatch.setattr(det_mod, "_ON_DETECTED_FRONT_M", 0.05)
     shallow = [PalletDetector().detect(f.depth) for f in tof_frames]
-    assert [_outcome(r)[0] for r in layered] == [_outcome(r)[0] for r in shallow]
-    on = sum(j.reason.startswith(ON_DETECTED) for r in layered for j in r.rejected)
-    on_shallow = sum(j.reason.startswith(ON_DETECTED) for r in shallow for j in r.rejected)
-    assert on > on_shallow
+    assert _detections(layered) == _detections(shallow)
+    assert _on_detected(layered) > _on_detected(shallow)
     assert sum(len(r.detections) for r in layered) >= 12
 
 
@@ -103,10 +110,8 @@ def test_accepted_reading_below_0_9_settles_its_body_and_changes_no_detection(
     assert any(max(scores) < 0.9 for scores in settled_by), "no reading below 0.9 settled"
     monkeypatch.setattr(det_mod, "_SETTLED_SCORE", 0.9)
     examined = [PalletDetector().detect(f.depth) for f in tof_frames]
-    assert [_outcome(r)[0] for r in settling] == [_outcome(r)[0] for r in examined]
-    on = sum(j.reason.startswith(ON_DETECTED) for r in settling for j in r.rejected)
-    on_examined = sum(j.reason.startswith(ON_DETECTED) for r in examined for j in r.rejected)
-    assert on > on_examined
+    assert _detections(settling) == _detections(examined)
+    assert _on_detected(settling) > _on_detected(examined)
 
 
 def _match_record(m) -> tuple:
