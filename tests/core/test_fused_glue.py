@@ -389,6 +389,68 @@ def test_face_voxels_each_as_each_cluster_alone(frames, monkeypatch):
     assert sum(n for _, n in calls) >= 30 and all(ok for ok, _ in calls)
 
 
+def _staged_floor(prep, cfg):
+    # The fit's steps as separate calls: the draws, the fused sampling, _fit_floor (its
+    # compiled steps and numpy's einsum and argsort between them), _estimate.
+    from palletpose.core import floor as F
+
+    rng = F.fresh_generator(cfg.seed, "floor")
+    pts, ranged = F._sampled_and_ranged(prep, cfg, rng)
+    normal, offset, mask, noise = F._fit_floor(pts, prep.up_prior, prep.viewpoint, cfg, rng, ranged)
+    return F._estimate(prep, normal, offset, "fitted", pts, mask), noise
+
+
+def test_image_floor_fit_in_one_call_as_its_steps(frames, monkeypatch):
+    """The floor of a depth image fitted in one compiled call after the draws is the one its
+    steps give: plane, inliers, rms, camera height, pitch, roll and noise, bit for bit (on
+    sparse and tilted views too), and the same errors where the fit fails."""
+    from dataclasses import replace as dc_replace
+
+    from palletpose.config import FloorConfig, PointsConfig
+    from palletpose.core import floor as F
+    from palletpose.core.points import prepare_frame
+
+    cfg = FloorConfig()
+    calls = []
+    real = _k.floor_fit_drawn
+
+    def spy(*a):
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(_k, "floor_fit_drawn", spy)
+    for i, f in enumerate(frames):
+        depth = f.depth.depth.copy()
+        if i % 3 == 1:  # sparse: fewer valid lattice pixels than samples, all taken
+            depth[np.random.default_rng(i).random(depth.shape) < 0.9] = 0
+        prep = prepare_frame(dc_replace(f.depth, depth=depth), PointsConfig())
+        got, got_noise = F.estimate_floor(prep, cfg)
+        want, want_noise = _staged_floor(prep, cfg)
+        assert np.array_equal(got.normal, want.normal), i
+        assert vars(got) | {"normal": 0} == vars(want) | {"normal": 0}, i
+        assert got_noise == want_noise, i
+    assert len(calls) == len(frames)
+
+    def error_of(fit, prep, c):
+        with pytest.raises(F.FloorFitError) as e:
+            fit(prep, c)
+        return str(e.value)
+
+    prep = prepare_frame(frames[0].depth, PointsConfig())
+    # The best plane's inliers too few; no near-horizontal plane among the hypotheses (a
+    # 1e-4-degree tilt gate); too few samples.
+    for c in (FloorConfig(min_inliers=2999), FloorConfig(max_tilt_deg=1e-4)):
+        msg = error_of(F.estimate_floor, prep, c)
+        assert msg == error_of(_staged_floor, prep, c)
+        assert msg.startswith(("best floor plane has", "no near-horizontal plane"))
+    empty = frames[0].depth.depth.copy()
+    empty[:] = 0
+    empty[-1, ::100] = 2.0
+    prep = prepare_frame(dc_replace(frames[0].depth, depth=empty), PointsConfig())
+    msg = error_of(F.estimate_floor, prep, cfg)
+    assert msg == error_of(_staged_floor, prep, cfg) and msg.startswith("only 0 points")
+
+
 def test_floor_samples_as_the_sample_and_its_range_order(frames):
     """The fused floor sampling gives the samples, ranges, thresholds and range order the
     draw and ``_ranged`` give, leaves the generator where they do, and gives no order below

@@ -78,6 +78,7 @@ __all__ = [
     "fine_profile",
     "floor_by_range",
     "floor_final_noise",
+    "floor_fit_drawn",
     "floor_hypotheses",
     "floor_lowest",
     "floor_noise_about",
@@ -3857,6 +3858,58 @@ if HAVE_NUMBA:
         return pts, rng_pts, thresh, order, pts_r, rng_r, thr_r
 
     @njit
+    def floor_fit_drawn(
+        depth,
+        rx,
+        ry,
+        rr,
+        cc,
+        pick,
+        idx,
+        vp,
+        inlier_m,
+        quad,
+        up,
+        cos_tilt,
+        min_inliers,
+        cos_par,
+        cos_seed,
+        cos_same,
+        h_same,
+    ):  # pragma: no cover - compiled
+        """``floor.estimate_floor``'s fit of a depth image after its draws (the lattice pixels
+        ``rr``, ``cc``, the sample ``pick`` of them, the hypotheses' point triples ``idx``), in
+        one call: ``floor_samples``, ``floor_hypotheses``, the offsets (numpy's einsum, in its
+        order of the products), ``msac_costs``, ``floor_lowest``, ``floor_seeds`` (from the
+        costs in order), ``floor_refine_pick`` and ``inlier_rms`` of the samples, each as
+        ``floor._fit_floor_compiled`` and ``floor._estimate`` call them. Returns (status,
+        normal, offset, c0, c2, inliers, rms, best count): status 1, no near-horizontal
+        hypothesis; 2, the best one's inliers (the last value) fewer than ``min_inliers``."""
+        pts, _, thresh, order, pts_r, rng_r, thr_r = floor_samples(
+            depth, rx, ry, rr, cc, pick, vp, inlier_m, quad
+        )
+        n, a = floor_hypotheses(pts, idx, up, cos_tilt)
+        z3 = np.zeros(3)
+        if len(n) == 0:
+            return 1, z3, 0.0, 0.0, 0.0, 0, 0.0, 0
+        off = np.empty(len(n))
+        for k in range(len(n)):
+            # -np.einsum("ij,ij->i", n, a): its loop pairs the first and third products
+            off[k] = -((n[k, 0] * a[k, 0] + n[k, 2] * a[k, 2]) + n[k, 1] * a[k, 1])
+        cost, counts = msac_costs(pts, n, off, thresh)
+        best = np.argmin(cost)
+        best_count = counts[best]
+        if best_count < min_inliers:
+            return 2, z3, 0.0, 0.0, 0.0, 0, 0.0, best_count
+        best = floor_lowest(n, off, counts, best, vp, cos_par)
+        seeds = floor_seeds(n, off, np.argsort(cost, kind="mergesort"), best, 3, cos_seed, 0.01)
+        normal, offset, mask, c0, c2, _ = floor_refine_pick(
+            pts_r, rng_r, thr_r, n, off, seeds, up, vp, cos_par, order, cos_same, h_same
+        )
+        count, rms = inlier_rms(pts, normal, offset, mask)
+        return 0, normal, offset, c0, c2, count, rms, best_count
+
+    @njit
     def floor_by_range(pts, rng, thr, order):  # pragma: no cover - compiled
         """``floor._by_range``: points, ranges and inlier distances in ``order``."""
         N = pts.shape[0]
@@ -4244,7 +4297,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
-    face_voxels_each = floor_samples = None  # type: ignore[assignment]
+    face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

@@ -581,8 +581,52 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
     if config.mode == "mount":
         raise ValueError("floor.mode is 'mount' but the frame has no T_base_camera/T_base_cloud")
     rng = fresh_generator(config.seed, "floor")
+    if _k.HAVE_NUMBA and frame.organized:
+        return _fit_image_floor(frame, config, rng)
     pts, ranged = _sampled_and_ranged(frame, config, rng)
     normal, offset, mask, noise = _fit_floor(
         pts, frame.up_prior, frame.viewpoint, config, rng, ranged
     )
     return _estimate(frame, normal, offset, "fitted", pts, mask), noise
+
+
+def _fit_image_floor(
+    frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
+) -> tuple[FloorEstimate, FloorNoise]:
+    """:func:`estimate_floor`'s fit of a depth image where numba is: the draws of
+    :func:`_sampled_and_ranged` and :func:`_fit_floor` from ``rng``, then the rest of both and
+    of :func:`_estimate` in one compiled call (the same values: ten calls and the numpy steps
+    between them cost 0.15-0.3 ms a frame, on the caches a frame leaves)."""
+    assert frame.depth is not None
+    rr, cc, pick = _floor_draw(frame, config, rng)
+    n_pts = len(pick) or len(rr)
+    if n_pts < max(3, config.min_inliers):
+        raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
+    idx = rng.integers(0, n_pts, size=(config.iterations, 3))
+    status, normal, offset, c0, c2, count, rms, best_count = _k.floor_fit_drawn(
+        frame.depth,
+        *frame.slopes(),
+        rr,
+        cc,
+        pick,
+        idx,
+        np.asarray(frame.viewpoint, dtype=np.float64),
+        float(config.inlier_m),
+        float(config.inlier_quadratic),
+        np.asarray(frame.up_prior, dtype=np.float64),
+        float(np.cos(np.radians(config.max_tilt_deg))),
+        int(config.min_inliers),
+        _COS_2_DEG,
+        _COS_HALF_DEG,
+        _COS_SAME_FIT,
+        _H_SAME_FIT,
+    )
+    if status == 1:
+        raise FloorFitError("no near-horizontal plane among the floor hypotheses")
+    if status == 2:
+        raise FloorFitError(
+            f"best floor plane has {int(best_count)} inliers (need {config.min_inliers})"
+        )
+    fl = _describe(normal, float(offset), "fitted", int(count), float(rms))
+    fl.camera_height_m = float(normal @ frame.viewpoint + offset)
+    return fl, FloorNoise(float(c0), float(c2))
