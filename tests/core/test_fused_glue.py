@@ -401,9 +401,10 @@ def _staged_floor(prep, cfg):
 
 
 def test_image_floor_fit_in_one_call_as_its_steps(frames, monkeypatch):
-    """The floor of a depth image fitted in one compiled call after the draws is the one its
-    steps give: plane, inliers, rms, camera height, pitch, roll and noise, bit for bit (on
-    sparse and tilted views too), and the same errors where the fit fails."""
+    """The floor of a depth image fitted in one compiled call, drawing from the generator's
+    state words, is the one its steps give with the generator: plane, inliers, rms, camera
+    height, pitch, roll and noise, bit for bit (on sparse views too: every lattice pixel
+    taken), and the same errors where the fit fails."""
     from dataclasses import replace as dc_replace
 
     from palletpose.config import FloorConfig, PointsConfig
@@ -412,13 +413,13 @@ def test_image_floor_fit_in_one_call_as_its_steps(frames, monkeypatch):
 
     cfg = FloorConfig()
     calls = []
-    real = _k.floor_fit_drawn
+    real = _k.floor_fit_image
 
     def spy(*a):
         calls.append(1)
         return real(*a)
 
-    monkeypatch.setattr(_k, "floor_fit_drawn", spy)
+    monkeypatch.setattr(_k, "floor_fit_image", spy)
     for i, f in enumerate(frames):
         depth = f.depth.depth.copy()
         if i % 3 == 1:  # sparse: fewer valid lattice pixels than samples, all taken

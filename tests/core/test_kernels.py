@@ -1263,7 +1263,7 @@ def test_generic_runs_match_numpy(monkeypatch):
 
 
 def test_face_planes_in_one_call_match_the_rounds():
-    # float32 voxels take the one-call path (numba's Generator draws numpy's stream);
+    # float32 voxels take the one-call path (its draws numpy's, from the generator's words);
     # the same values in float64 take the round-by-round one: identical planes and notes,
     # and the generators end in the same state.
     from palletpose.config import FaceConfig
@@ -1755,3 +1755,38 @@ def test_face_planes_each_is_one_search_after_another():
             assert a.normal.tobytes() == b.normal.tobytes() and a.offset == b.offset
             assert np.array_equal(a.inliers, b.inliers) and a.view_angle_deg == b.view_angle_deg
     assert g1.bit_generator.state == g2.bit_generator.state
+    # The generator's state words in its place (the detector's call): the same planes, and
+    # the words moved on as the generator was.
+    from palletpose.core.face_plane import fit_face_planes_packed
+    from palletpose.core.seeding import generator_words
+
+    words = generator_words(np.random.default_rng(3))
+    bounds = np.cumsum([0] + [len(lv) for lv in levels])
+    packed = fit_face_planes_packed(
+        np.concatenate(levels), np.concatenate(rngs), bounds, vp, cfg, words
+    )
+    for (pp, np_), (pb, nb) in zip(packed, batch, strict=True):
+        assert np_ == nb and len(pp) == len(pb)
+        assert all(a.normal.tobytes() == b.normal.tobytes() for a, b in zip(pp, pb, strict=True))
+    assert np.array_equal(words, generator_words(g1))
+
+
+@pytest.mark.parametrize(
+    "pop, size",
+    # a tail shuffle (over 10 000, size over a fiftieth), Floyd's algorithm either side of
+    # both bounds, every value, a single one
+    [(12000, 3000), (50000, 1001), (50000, 1000), (10000, 3000), (10001, 200), (3000, 3000),
+     (5, 3), (1, 1)],
+)  # fmt: skip
+def test_compiled_draws_are_numpys(pop, size):
+    # choice without replacement, then integers (of several ranges, 0 to 1 included): the
+    # same values and the generator's state after them, from the state's words.
+    from palletpose.core.seeding import generator_words
+
+    for seed in range(3):
+        g = np.random.default_rng(seed)
+        w = generator_words(g)
+        assert np.array_equal(K.pcg_choice(w, pop, size), g.choice(pop, size, replace=False))
+        for high in (1, 2, 2999, 1 << 31, (1 << 32) - 1):
+            assert np.array_equal(K.pcg_integers(w, high, 64), g.integers(0, high, 64))
+        assert np.array_equal(w, generator_words(g))

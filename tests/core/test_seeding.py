@@ -31,3 +31,27 @@ def test_purposes_and_threads_keep_their_own():
     t.start()
     t.join()
     assert other[0] is not a
+
+
+def test_generator_words_round_trip_and_fresh_words_start_afresh():
+    from palletpose.core.seeding import fresh_words, generator_words, set_generator_words
+
+    g = np.random.default_rng(7)
+    g.integers(0, 100, 3)  # a draw of 32 bits leaves half an output buffered
+    words = generator_words(g)
+    assert words.dtype == np.uint64 and words.shape == (6,) and words[4] == 1
+    h = np.random.default_rng(0)
+    set_generator_words(h, words)
+    assert h.integers(0, 1 << 40, 6).tolist() == g.integers(0, 1 << 40, 6).tolist()
+    w = fresh_words(7, "test")
+    w[:] = 0  # the caller's copy: the next call starts from the seed's state again
+    assert np.array_equal(fresh_words(7, "test"), generator_words(np.random.default_rng(7)))
+
+
+def test_generator_words_name_a_generator_that_is_not_pcg64():
+    import pytest
+
+    from palletpose.core.seeding import generator_words
+
+    with pytest.raises(ValueError, match="not MT19937"):
+        generator_words(np.random.Generator(np.random.MT19937(0)))

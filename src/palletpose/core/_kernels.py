@@ -79,6 +79,7 @@ __all__ = [
     "floor_by_range",
     "floor_final_noise",
     "floor_fit_drawn",
+    "floor_fit_image",
     "floor_hypotheses",
     "floor_lowest",
     "floor_noise_about",
@@ -106,6 +107,8 @@ __all__ = [
     "numpy_arange",
     "outer_edge",
     "part_integrals",
+    "pcg_choice",
+    "pcg_integers",
     "pixel_points",
     "plane_members",
     "plane_span",
@@ -302,6 +305,117 @@ if HAVE_NUMBA:
         if settled:
             return v
         return _median_scratch(a)
+
+    # numpy's PCG64 and the draws of its Generator that the detector makes, on the bit
+    # generator's state as six words (``seeding.generator_words``: state high and low, inc
+    # high and low, has_uint32, uinteger): the same values, and the same state after them.
+    # Passing a Generator costs numba ~7 us of typing a call; its words cost nothing.
+    _PCG_MUL_HI = np.uint64(0x2360ED051FC65DA4)
+    _PCG_MUL_LO = np.uint64(0x4385DF649FCCF645)
+    _LOW32 = np.uint64(0xFFFFFFFF)
+
+    @njit_inline
+    def _mul_hi64(a, b):  # pragma: no cover - compiled
+        """The high 64 bits of the 128-bit product of ``a`` and ``b`` (uint64)."""
+        a0 = a & _LOW32
+        a1 = a >> np.uint64(32)
+        b0 = b & _LOW32
+        b1 = b >> np.uint64(32)
+        p00 = a0 * b0
+        p01 = a0 * b1
+        p10 = a1 * b0
+        mid = (p00 >> np.uint64(32)) + (p01 & _LOW32) + (p10 & _LOW32)
+        return a1 * b1 + (p01 >> np.uint64(32)) + (p10 >> np.uint64(32)) + (mid >> np.uint64(32))
+
+    @njit_inline
+    def _pcg_next64(w):  # pragma: no cover - compiled
+        """PCG64's next output (a step of its 128-bit LCG, then XSL-RR)."""
+        hi = w[0]
+        lo = w[1]
+        new_lo = lo * _PCG_MUL_LO
+        new_hi = _mul_hi64(lo, _PCG_MUL_LO) + lo * _PCG_MUL_HI + hi * _PCG_MUL_LO
+        lo2 = new_lo + w[3]
+        hi2 = new_hi + w[2] + (np.uint64(1) if lo2 < new_lo else np.uint64(0))
+        w[0] = hi2
+        w[1] = lo2
+        x = hi2 ^ lo2
+        r = hi2 >> np.uint64(58)
+        return (x >> r) | (x << ((np.uint64(64) - r) & np.uint64(63)))
+
+    @njit_inline
+    def _pcg_next32(w):  # pragma: no cover - compiled
+        """PCG64's next 32 bits: the low half of an output, its high half kept for the next."""
+        if w[4] != 0:
+            w[4] = np.uint64(0)
+            return w[5]
+        v = _pcg_next64(w)
+        w[4] = np.uint64(1)
+        w[5] = v >> np.uint64(32)
+        return v & _LOW32
+
+    @njit_inline
+    def _pcg_bounded(w, top):  # pragma: no cover - compiled
+        """A value in [0, top] (0 <= top < 2**32 - 1), as numpy's Lemire rejection draws it
+        (none drawn for ``top`` 0)."""
+        if top == 0:
+            return 0
+        span = np.uint64(top) + np.uint64(1)
+        m = _pcg_next32(w) * span
+        left = m & _LOW32
+        if left < span:
+            threshold = ((np.uint64(0x100000000) - span) & _LOW32) % span
+            while left < threshold:
+                m = _pcg_next32(w) * span
+                left = m & _LOW32
+        return np.int64(m >> np.uint64(32))
+
+    @njit
+    def pcg_integers(w, high, count):  # pragma: no cover - compiled
+        """``Generator.integers(0, high, count)`` (1 <= high <= 2**32 - 1) from the words."""
+        out = np.empty(count, np.int64)
+        for i in range(count):
+            out[i] = _pcg_bounded(w, high - 1)
+        return out
+
+    @njit
+    def pcg_choice(w, pop, size):  # pragma: no cover - compiled
+        """``Generator.choice(pop, size, replace=False)`` (shuffled; pop < 2**32 - 1): a tail
+        shuffle of the population when it is over 10 000 and ``size`` over a fiftieth of it,
+        else Floyd's algorithm with numpy's hash set, then a shuffle."""
+        if pop > 10000 and size > pop // 50:
+            idx = np.arange(pop)
+            for i in range(pop - 1, max(pop - size, 1) - 1, -1):
+                j = _pcg_bounded(w, i)
+                t = idx[j]
+                idx[j] = idx[i]
+                idx[i] = t
+            return idx[pop - size :].copy()
+        mask = np.uint64(1.2 * size)
+        for sh in (1, 2, 4, 8, 16, 32):
+            mask |= mask >> np.uint64(sh)
+        empty = np.uint64(0xFFFFFFFFFFFFFFFF)
+        seen = np.full(mask + np.uint64(1), empty, np.uint64)
+        out = np.empty(size, np.int64)
+        for j in range(pop - size, pop):
+            val = np.uint64(_pcg_bounded(w, j))
+            loc = val & mask
+            while seen[loc] != empty and seen[loc] != val:
+                loc = (loc + np.uint64(1)) & mask
+            if seen[loc] == empty:
+                seen[loc] = val
+                out[j - pop + size] = np.int64(val)
+            else:  # drawn before: j itself (not drawn yet: Floyd)
+                loc = np.uint64(j) & mask
+                while seen[loc] != empty:
+                    loc = (loc + np.uint64(1)) & mask
+                seen[loc] = np.uint64(j)
+                out[j - pop + size] = j
+        for i in range(size - 1, 0, -1):
+            j = _pcg_bounded(w, i)
+            t = out[j]
+            out[j] = out[i]
+            out[i] = t
+        return out
 
     @njit
     def count_valid(d, limit):  # pragma: no cover - compiled
@@ -2335,7 +2449,7 @@ if HAVE_NUMBA:
     def face_planes(
         level,
         rng,
-        generator,
+        words,
         inlier_m,
         quad,
         t_max,
@@ -2348,8 +2462,8 @@ if HAVE_NUMBA:
         min_span,
         max_angle,
     ):  # pragma: no cover - compiled
-        """``face_plane.fit_face_planes``' rounds in one call, drawing the pairs from
-        ``generator`` as the numpy path does (numba's Generator gives numpy's stream).
+        """``face_plane.fit_face_planes``' rounds in one call, drawing the pairs from PCG64's
+        state ``words`` (moved on) as the numpy path draws them from its Generator.
         Returns (normals P×2, offsets, view angles, inliers flat, their bounds P + 1, note
         kinds, note values): kinds 0 too few voxels, 1 pairs too short, 2 none within the
         angle gate, 3 too few inliers, 4 normal outside the gate, 5 narrower than a face."""
@@ -2385,8 +2499,8 @@ if HAVE_NUMBA:
                 ab[m, 0] = ab_all[remaining[m], 0]
                 ab[m, 1] = ab_all[remaining[m], 1]
                 thr[m] = thr_all[remaining[m]]
-            ii = generator.integers(0, nrem, iterations)
-            jj = generator.integers(0, nrem, iterations)
+            ii = pcg_integers(words, nrem, iterations)
+            jj = pcg_integers(words, nrem, iterations)
             status, value, normal, offset, mask, _, span, ang = face_line_ransac(
                 ab, thr, ii, jj, vp, cos_gate, min_len, min_inliers
             )
@@ -2436,7 +2550,7 @@ if HAVE_NUMBA:
         level,
         rng,
         bounds,
-        generator,
+        words,
         inlier_m,
         quad,
         t_max,
@@ -2450,8 +2564,7 @@ if HAVE_NUMBA:
         max_angle,
     ):  # pragma: no cover - compiled
         """``face_planes`` on each candidate in turn, rows ``bounds[c]:bounds[c + 1]`` of
-        ``level`` and ``rng``, drawing from ``generator`` in that order (one call a frame: a
-        Generator argument costs numba a Python-level typing on every call). Returns the
+        ``level`` and ``rng``, drawing from ``words`` in that order (one call a frame). Returns the
         planes (normals, offsets, angles), their inliers (indices into their candidate's
         rows) flat with per-plane bounds, the notes (kinds, values), and each candidate's
         plane and note counts."""
@@ -2471,7 +2584,7 @@ if HAVE_NUMBA:
         for c in range(C):
             lo, hi = bounds[c], bounds[c + 1]
             nr, of, an, fl, bd, kd, vl = face_planes(
-                level[lo:hi], rng[lo:hi], generator, inlier_m, quad, t_max, max_planes,
+                level[lo:hi], rng[lo:hi], words, inlier_m, quad, t_max, max_planes,
                 iterations, vp, cos_gate, min_len, min_inliers, min_span, max_angle,
             )  # fmt: skip
             for q in range(len(of)):
@@ -3858,6 +3971,46 @@ if HAVE_NUMBA:
         return pts, rng_pts, thresh, order, pts_r, rng_r, thr_r
 
     @njit
+    def floor_fit_image(
+        depth,
+        rx,
+        ry,
+        r0,
+        step,
+        sample_points,
+        iterations,
+        words,
+        vp,
+        inlier_m,
+        quad,
+        up,
+        cos_tilt,
+        min_inliers,
+        cos_par,
+        cos_seed,
+        cos_same,
+        h_same,
+    ):  # pragma: no cover - compiled
+        """``floor.estimate_floor``'s fit of a depth image in one call, drawing from PCG64's
+        ``words`` (moved on) as the numpy steps draw from its Generator: the valid pixels of
+        the lattice ``depth[r0::step, ::step]`` (``lattice_pixels``), a sample of
+        ``sample_points`` of them (``floor._floor_draw``), the hypotheses' point triples
+        (``floor._fit_floor``), then ``floor_fit_drawn``. Returns its values; status 3: fewer
+        samples (the last value) than ``min_inliers`` or 3."""
+        rr, cc = lattice_pixels(depth, r0, step)
+        pick = np.empty(0, np.int64)
+        if len(rr) > sample_points:
+            pick = pcg_choice(words, len(rr), sample_points)
+        n_pts = len(pick) if len(pick) else len(rr)
+        if n_pts < max(3, min_inliers):
+            return 3, np.zeros(3), 0.0, 0.0, 0.0, 0, 0.0, n_pts
+        idx = pcg_integers(words, n_pts, 3 * iterations).reshape((iterations, 3))
+        return floor_fit_drawn(
+            depth, rx, ry, rr, cc, pick, idx, vp, inlier_m, quad, up, cos_tilt, min_inliers,
+            cos_par, cos_seed, cos_same, h_same,
+        )  # fmt: skip
+
+    @njit
     def floor_fit_drawn(
         depth,
         rx,
@@ -4298,6 +4451,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
     face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
+    pcg_integers = pcg_choice = floor_fit_image = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

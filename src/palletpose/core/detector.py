@@ -48,7 +48,7 @@ from palletpose.core.pose import (
     refit_plane,
 )
 from palletpose.core.roi import FAR_M, FrameCache, gather_evidence
-from palletpose.core.seeding import fresh_generator
+from palletpose.core.seeding import fresh_generator, fresh_words
 from palletpose.core.template import (
     GENERIC_WIDTH_M,
     Evidence,
@@ -268,18 +268,19 @@ class PalletDetector:
         cache = FrameCache(prep, lf)
         vp_level = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
         detections: list[Detection] = []
-        rng = fresh_generator(cfg.face.seed, "face")
         vp_ab32 = vp_level[:2].astype(np.float32)
         with timer.stage("outliers"):
             voxel_sets, packed = _face_voxels_each(vox, clusters, cfg, vp_ab32)
         with timer.stage("face_ransac"):
-            # Every candidate's search in turn from the one generator (one compiled call).
+            # Every candidate's search in turn from the one generator (one compiled call,
+            # drawing from its state words).
             if packed is not None:
-                fits = fit_face_planes_packed(*packed, vp_level[:2], cfg.face, rng)
+                words = fresh_words(cfg.face.seed, "face")
+                fits = fit_face_planes_packed(*packed, vp_level[:2], cfg.face, words)
             else:
                 fits = fit_face_planes_each(
                     [v[3] for v in voxel_sets], [v[4] for v in voxel_sets], vp_level[:2],
-                    cfg.face, rng,
+                    cfg.face, fresh_generator(cfg.face.seed, "face"),
                 )  # fmt: skip
         for cl, (cent, refs, idx_keep, *_), (planes, notes) in zip(
             clusters, voxel_sets, fits, strict=True

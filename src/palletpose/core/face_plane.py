@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from palletpose.config import FaceConfig
 from palletpose.core import _kernels as _k
+from palletpose.core.seeding import generator_words, set_generator_words
 
 __all__ = [
     "FACE_FIT_MAX_H",
@@ -181,7 +182,7 @@ def fit_face_planes_each(
 ) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
     """:func:`fit_face_planes` on each candidate in turn (``levels[i]``, ``rngs[i]``), drawing
     from ``generator`` in that order: the same planes and notes, in one compiled call where
-    numba is (per call, numba types a Generator argument in Python)."""
+    numba is."""
     compiled = _k.HAVE_NUMBA and all(
         lv.dtype == np.float32 and np.asarray(r).dtype == np.float32
         for lv, r in zip(levels, rngs, strict=True)
@@ -205,18 +206,21 @@ def fit_face_planes_packed(
     bounds: NDArray[np.int64],
     viewpoint_ab: F64,
     config: FaceConfig,
-    generator: np.random.Generator,
+    generator: np.random.Generator | NDArray[np.uint64],
     min_span_m: float = 0.2,
 ) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
     """:func:`fit_face_planes_each` (compiled; numba needed) of candidates given concatenated:
     candidate i's levels and ranges are ``level_all[bounds[i]:bounds[i + 1]]`` and
-    ``rng_all[...]``, float32."""
+    ``rng_all[...]``, float32. ``generator``: a PCG64 Generator, or its state words
+    (``seeding.fresh_words``), moved on by the draws either way."""
     min_len = min(0.1, 0.5 * min_span_m)
+    gen = generator if isinstance(generator, np.random.Generator) else None
+    words = generator_words(gen) if gen is not None else generator
     normals, offsets, angles, flat, fb, kinds, values, n_planes, n_notes = _k.face_planes_each(
         np.ascontiguousarray(level_all),
         np.ascontiguousarray(rng_all),
         bounds,
-        generator,
+        words,
         float(config.inlier_m),
         float(config.inlier_quadratic),
         float(config.inlier_max_m),
@@ -229,6 +233,8 @@ def fit_face_planes_packed(
         float(min_span_m),
         float(config.max_angle_deg),
     )
+    if gen is not None:
+        set_generator_words(gen, words)
     thresholds = _note_thresholds(config, min_span_m)
     fb_l = fb.tolist()
     offsets_l, angles_l = offsets.tolist(), angles.tolist()

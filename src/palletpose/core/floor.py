@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from palletpose.config import FloorConfig
 from palletpose.core import _kernels as _k
 from palletpose.core.points import PreparedFrame
-from palletpose.core.seeding import fresh_generator
+from palletpose.core.seeding import fresh_generator, fresh_words
 from palletpose.geometry import cross3, stable_argsort
 from palletpose.types import FloorEstimate
 
@@ -208,11 +208,10 @@ def _floor_draw(
 def _floor_lattice(frame: PreparedFrame, config: FloorConfig) -> tuple[NDArray, NDArray]:
     """Rows and columns of the valid pixels of a regular lattice over the lower rows."""
     assert frame.depth is not None
-    H, W = frame.depth.shape
-    r0 = int(H * (1.0 - config.lower_fraction))
-    step = max(1, int(np.sqrt((H - r0) * W / (4.0 * config.sample_points))))
+    r0, step = _lattice_of(frame, config)
     if _k.HAVE_NUMBA:
         return _k.lattice_pixels(frame.depth, r0, step)
+    H, W = frame.depth.shape
     rr, cc = np.nonzero(frame.depth[r0::step, ::step] > 0)
     return np.arange(r0, H, step)[rr], np.arange(0, W, step)[cc]
 
@@ -580,9 +579,9 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
         return fl, noise
     if config.mode == "mount":
         raise ValueError("floor.mode is 'mount' but the frame has no T_base_camera/T_base_cloud")
-    rng = fresh_generator(config.seed, "floor")
     if _k.HAVE_NUMBA and frame.organized:
-        return _fit_image_floor(frame, config, rng)
+        return _fit_image_floor(frame, config)
+    rng = fresh_generator(config.seed, "floor")
     pts, ranged = _sampled_and_ranged(frame, config, rng)
     normal, offset, mask, noise = _fit_floor(
         pts, frame.up_prior, frame.viewpoint, config, rng, ranged
@@ -590,26 +589,28 @@ def estimate_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEsti
     return _estimate(frame, normal, offset, "fitted", pts, mask), noise
 
 
-def _fit_image_floor(
-    frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
-) -> tuple[FloorEstimate, FloorNoise]:
-    """:func:`estimate_floor`'s fit of a depth image where numba is: the draws of
-    :func:`_sampled_and_ranged` and :func:`_fit_floor` from ``rng``, then the rest of both and
-    of :func:`_estimate` in one compiled call (the same values: ten calls and the numpy steps
-    between them cost 0.15-0.3 ms a frame, on the caches a frame leaves)."""
+def _lattice_of(frame: PreparedFrame, config: FloorConfig) -> tuple[int, int]:
+    """The first row and the step of the floor's lattice over the lower rows: about four
+    pixels a sample."""
     assert frame.depth is not None
-    rr, cc, pick = _floor_draw(frame, config, rng)
-    n_pts = len(pick) or len(rr)
-    if n_pts < max(3, config.min_inliers):
-        raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
-    idx = rng.integers(0, n_pts, size=(config.iterations, 3))
-    status, normal, offset, c0, c2, count, rms, best_count = _k.floor_fit_drawn(
+    H, W = frame.depth.shape
+    r0 = int(H * (1.0 - config.lower_fraction))
+    return r0, max(1, int(np.sqrt((H - r0) * W / (4.0 * config.sample_points))))
+
+
+def _fit_image_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEstimate, FloorNoise]:
+    """:func:`estimate_floor`'s fit of a depth image where numba is, in one compiled call:
+    :func:`_sampled_and_ranged`, :func:`_fit_floor` and :func:`_estimate`, with their draws
+    from the generator's state words (the same values: a dozen calls, the numpy steps and the
+    generator between them cost 0.2-0.3 ms a frame, on the caches a frame leaves)."""
+    assert frame.depth is not None
+    status, normal, offset, c0, c2, count, rms, n_or_best = _k.floor_fit_image(
         frame.depth,
         *frame.slopes(),
-        rr,
-        cc,
-        pick,
-        idx,
+        *_lattice_of(frame, config),
+        int(config.sample_points),
+        int(config.iterations),
+        fresh_words(config.seed, "floor"),
         np.asarray(frame.viewpoint, dtype=np.float64),
         float(config.inlier_m),
         float(config.inlier_quadratic),
@@ -621,11 +622,15 @@ def _fit_image_floor(
         _COS_SAME_FIT,
         _H_SAME_FIT,
     )
+    if status == 3:
+        raise FloorFitError(
+            f"only {int(n_or_best)} points to fit the floor on (need {config.min_inliers})"
+        )
     if status == 1:
         raise FloorFitError("no near-horizontal plane among the floor hypotheses")
     if status == 2:
         raise FloorFitError(
-            f"best floor plane has {int(best_count)} inliers (need {config.min_inliers})"
+            f"best floor plane has {int(n_or_best)} inliers (need {config.min_inliers})"
         )
     fl = _describe(normal, float(offset), "fitted", int(count), float(rms))
     fl.camera_height_m = float(normal @ frame.viewpoint + offset)
