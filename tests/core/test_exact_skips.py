@@ -135,20 +135,19 @@ def _match_record(m) -> tuple:
 def test_compiled_candidate_pass_judges_as_the_python_loop(monkeypatch):
     # Every template match of a few benchmark frames, judged by both passes on the same
     # compiled scores: the same matches, alternatives and rejected ones, value for value.
-    real = template_mod._judge_candidates
+    real = template_mod._matches_of
     calls = {"n": 0, "accepted": 0, "alternatives": 0, "rejected": 0}
 
-    def both(grid, templates, config, max_matches, view, pad, U, peaks, PV, found):
-        got = real(grid, templates, config, max_matches, view, pad, U, peaks, PV, found)
+    def both(grid, templates, config, pad, tix, offs, cand, *judged):
+        got = real(grid, templates, config, pad, tix, offs, cand, *judged)
+        # The compiled call's candidates, as the Python loop lists them (its integrals, set
+        # on the grid, are those the Python pass's part checks read).
         cands = [
-            (float(PV[u, j, 0]), ti, int(peaks[ti, j]), float(PV[u, j, 1]), float(PV[u, j, 2]))
-            for ti, u in enumerate(U.tolist())
-            for j in range(peaks.shape[1])
-            if peaks[ti, j] >= 0
+            (float(r), int(t), int(k), float(a), float(c))
+            for t, k, (r, a, c) in zip(tix.tolist(), offs.tolist(), cand.tolist(), strict=True)
         ]
-        want = template_mod._judge_candidates_py(
-            grid, templates, config, max_matches, view, pad, cands
-        )
+        assert np.array_equal(grid.integrals[0], _k.part_integrals(grid.solid, grid.through)[0])
+        want = template_mod._judge_candidates_py(grid, templates, config, 4, view_of[0], pad, cands)
         assert [[_match_record(m) for m in ms] for ms in got] == [
             [_match_record(m) for m in ms] for ms in want
         ]
@@ -158,7 +157,16 @@ def test_compiled_candidate_pass_judges_as_the_python_loop(monkeypatch):
         calls["rejected"] += len(got[1])
         return got
 
-    monkeypatch.setattr(template_mod, "_judge_candidates", both)
+    view_of: list = [None]
+    real_match = template_mod.match_templates
+
+    def keep_view(grid, templates, config, max_matches=4, view=None):
+        assert max_matches == 4
+        view_of[0] = view
+        return real_match(grid, templates, config, max_matches, view)
+
+    monkeypatch.setattr(template_mod, "_matches_of", both)
+    monkeypatch.setattr(det_mod, "match_templates", keep_view)
     detector = PalletDetector()
     for f in prepare_frames("d435", 12, seed=5).frames:
         detector.detect(f.depth)

@@ -101,6 +101,7 @@ __all__ = [
     "lattice_median",
     "lattice_pixels",
     "map_rects",
+    "match_grid",
     "median",
     "median_at",
     "msac_costs",
@@ -2178,6 +2179,63 @@ if HAVE_NUMBA:
                     PV[u, j, 1] = ag[k]
                     PV[u, j, 2] = cov[k]
         return nks, AG, COV, RANK, PEAKS, PV
+
+    @njit
+    def match_grid(
+        S, B, pad, boxes, vals, starts, widths, totals, min_cov, radius, count, unique_of, s0,
+        cell, t_widths, pockets, p_start, columns, c_start, bands, view, h_lo, min_open,
+        min_solid, min_score, max_matches, max_alternatives,
+    ):  # pragma: no cover - compiled
+        """``template.match_templates``' compiled steps in one call: ``grid_integrals`` of the
+        solid ``S`` and through ``B`` grids, ``score_templates``, the candidates template by
+        template (``unique_of``: each template's kernel) and peak by peak, and, where there
+        are any, ``part_integrals`` and ``examine_candidates`` on them. Returns (found, nks,
+        AG, COV, the part integrals, the candidates' template, offset and (rank, agreement,
+        coverage), then ``examine_candidates``' values; empty where none is found)."""
+        Ia, Ik = grid_integrals(S, B, S.shape[0], pad)
+        ncol = S.shape[1] + 2 * pad
+        nks, AG, COV, _, PEAKS, PV = score_templates(
+            Ia, Ik, boxes, vals, starts, widths, totals, ncol, min_cov, radius, count
+        )
+        T = len(unique_of)
+        n = 0
+        for t in range(T):
+            for j in range(count):
+                n += PEAKS[unique_of[t], j] >= 0
+        tix = np.empty(n, np.int64)
+        offs = np.empty(n, np.int64)
+        cand = np.empty((n, 3))
+        m = 0
+        for t in range(T):
+            u = unique_of[t]
+            for j in range(count):
+                if PEAKS[u, j] >= 0:
+                    tix[m] = t
+                    offs[m] = PEAKS[u, j]
+                    cand[m, 0] = PV[u, j, 0]
+                    cand[m, 1] = PV[u, j, 1]
+                    cand[m, 2] = PV[u, j, 2]
+                    m += 1
+        e0 = np.zeros((0, 0))
+        ei = np.zeros(0, np.int64)
+        ef = np.zeros(0)
+        if n == 0:
+            return (
+                False, nks, AG, COV, e0, e0, e0, tix, offs, cand, ei, ei, ei, e0, e0, ei, ei,
+                ef,
+            )  # fmt: skip
+        Is, Ib, Io = part_integrals(S, B)
+        rank = np.ascontiguousarray(cand[:, 0])
+        ags = np.ascontiguousarray(cand[:, 1])
+        kept, role, owner, pv, cv, kinds, fail_i, fail_v = examine_candidates(
+            rank, tix, offs, ags, Is, Ib, Io, s0, cell, pad, t_widths, pockets, p_start,
+            columns, c_start, bands, view, h_lo, min_open, min_solid, min_score, max_matches,
+            max_alternatives,
+        )  # fmt: skip
+        return (
+            True, nks, AG, COV, Is, Ib, Io, tix, offs, cand, kept, role, owner, pv, cv, kinds,
+            fail_i, fail_v,
+        )  # fmt: skip
 
     @njit
     def _line_fit(ab, w, toward):  # pragma: no cover - compiled
@@ -4451,7 +4509,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
     face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
-    pcg_integers = pcg_choice = floor_fit_image = None  # type: ignore[assignment]
+    pcg_integers = pcg_choice = floor_fit_image = match_grid = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

@@ -1041,39 +1041,52 @@ def match_templates(
     per_t: list[tuple[F64, F64]] = []
     # Templates may hang out of the grid (a pallet half out of view) by up to their width.
     kernels, packed, pad = _kernels_of(templates, grid.cell, nrow, config.ignore_below_m, view)
-    integrals = _grid_integrals(grid, nrow, pad)
-    ncol = grid.solid.shape[1] + 2 * pad
     radius = max(2, round(0.05 / grid.cell))
     if _k.HAVE_NUMBA and packed is not None:
-        # Every distinct kernel scored and ranked in one compiled call.
-        I_a, I_k = integrals
-        nks, AG, COV, _rank, PEAKS, PV = _k.score_templates(
-            I_a.integral,
-            I_k.integral,
+        # Every distinct kernel scored and ranked, the candidates listed in the order the loop
+        # below lists them (template by template, each one's peaks in rank order) and judged,
+        # in one compiled call.
+        widths, pockets, p_start, columns, c_start, bands = _parts_table(templates)
+        v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
+        found, nks, AG, COV, Is, Ib, Io, tix, offs, cand, *judged = _k.match_grid(
+            np.ascontiguousarray(grid.solid, dtype=np.float64),
+            np.ascontiguousarray(grid.through, dtype=np.float64),
+            pad,
             packed.boxes,
             packed.vals,
             packed.starts,
             packed.widths,
             packed.totals,
-            ncol,
             float(config.min_coverage),
             radius,
             6,
+            np.asarray(packed.unique_of, dtype=np.int64),
+            float(grid.s0),
+            float(grid.cell),
+            widths,
+            pockets,
+            p_start,
+            columns,
+            c_start,
+            bands,
+            np.array(v, np.float64),
+            float(config.ignore_below_m),
+            float(config.min_pocket_open),
+            float(config.min_column_solid),
+            float(config.min_score),
+            max_matches,
+            _MAX_ALTERNATIVES,
         )
-        # The candidates in the order the loop below would list them: template by template,
-        # each one's peaks (-1: none) in rank order; then judged in one compiled pass.
-        U = np.asarray(packed.unique_of, dtype=np.int64)
-        peaks = PEAKS[U]
-        found = peaks >= 0
-        if found.any():
-            return _judge_candidates(
-                grid, templates, config, max_matches, view, pad, U, peaks, PV, found
-            )
+        if found:
+            grid.__dict__["integrals"] = (Is, Ib, Io)  # EvidenceGrid.integrals, as computed
+            return _matches_of(grid, templates, config, pad, tix, offs, cand, *judged)
         nks_l = nks.tolist()  # no candidate: the scores tell the best coverage seen
         for u in packed.unique_of:
             nk = max(nks_l[u], 0)
             per_t.append((AG[u, :nk], COV[u, :nk]))
     else:
+        integrals = _grid_integrals(grid, nrow, pad)
+        ncol = grid.solid.shape[1] + 2 * pad
         seen: dict[int, tuple[F64, F64]] = {}
         for ti, kern in enumerate(kernels):
             if id(kern) not in seen:  # identical faces of different types share their scores
@@ -1119,7 +1132,7 @@ def _judge_candidates_py(
     """``match_templates``' pass over its candidates (rank, template, offset, agreement,
     coverage), best rank first: each either taken as a match, as an alternative of an earlier
     match whose span it overlaps, as the rejected one of its region, or passed over.
-    ``_judge_candidates`` is the same pass compiled."""
+    ``_kernels.match_grid`` takes the same pass compiled."""
     cands = sorted(cands, key=lambda x: -x[0])
     accepted: list[TemplateMatch] = []
     rejected: list[TemplateMatch] = []
@@ -1158,54 +1171,29 @@ def _judge_candidates_py(
     return accepted, rejected
 
 
-def _judge_candidates(
+def _matches_of(
     grid: EvidenceGrid,
     templates: list[FaceTemplate],
     config: TemplateConfig,
-    max_matches: int,
-    view: ViewSmear | None,
     pad: int,
-    U: NDArray[np.int64],
-    peaks: NDArray[np.int64],
-    PV: F64,
-    found: NDArray[np.bool_],
+    tix: NDArray[np.int64],
+    offs: NDArray[np.int64],
+    cand: F64,
+    kept: NDArray[np.int64],
+    role: NDArray[np.int64],
+    owner: NDArray[np.int64],
+    pv: F64,
+    cv: F64,
+    kinds: NDArray[np.int64],
+    fail_i: NDArray[np.int64],
+    fail_v: F64,
 ) -> tuple[list[TemplateMatch], list[TemplateMatch]]:
-    """``match_templates``' pass over its candidates in one compiled call
-    (``_kernels.examine_candidates``); only the candidates it keeps become matches."""
-    tix = np.nonzero(found)[0]  # each candidate's template (row-major: the loop's order)
-    offs = peaks[found]
-    vals = PV[U][found]  # (rank, agreement, coverage)
-    widths, pockets, p_start, columns, c_start, bands = _parts_table(templates)
-    S, B, K = grid.integrals
-    v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
-    kept, role, owner, pv, cv, kinds, fail_i, fail_v = _k.examine_candidates(
-        np.ascontiguousarray(vals[:, 0]),
-        tix,
-        offs,
-        np.ascontiguousarray(vals[:, 1]),
-        S,
-        B,
-        K,
-        float(grid.s0),
-        float(grid.cell),
-        pad,
-        widths,
-        pockets,
-        p_start,
-        columns,
-        c_start,
-        bands,
-        np.array(v, np.float64),
-        float(config.ignore_below_m),
-        float(config.min_pocket_open),
-        float(config.min_column_solid),
-        float(config.min_score),
-        max_matches,
-        _MAX_ALTERNATIVES,
-    )
+    """The matches of ``match_templates``' compiled pass over its candidates (each one's
+    template ``tix``, offset ``offs`` and (rank, agreement, coverage) ``cand``), from
+    ``_kernels.examine_candidates``' values: only the candidates it keeps become matches."""
     accepted: list[TemplateMatch] = []
     rejected: list[TemplateMatch] = []
-    offs_l, tix_l, vals_l = offs.tolist(), tix.tolist(), vals.tolist()
+    offs_l, tix_l, vals_l = offs.tolist(), tix.tolist(), cand.tolist()
     for j, (c, r) in enumerate(zip(kept.tolist(), role.tolist(), strict=True)):
         tmpl = templates[tix_l[c]]
         s_center = grid.s0 + (offs_l[c] - pad) * grid.cell + tmpl.width / 2
