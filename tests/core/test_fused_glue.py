@@ -240,6 +240,7 @@ def test_pose_refit_as_numpy_computes_it(frames, monkeypatch):
         return got
 
     monkeypatch.setattr(det_mod, "refit_plane", both)
+    monkeypatch.setattr(det_mod, "_pose_compiled", lambda *a: None)  # the steps one by one
     det = PalletDetector()
     for f in frames:
         det.detect(f.depth)
@@ -252,6 +253,53 @@ def test_pose_refit_as_numpy_computes_it(frames, monkeypatch):
         assert np.allclose(got.face.normal, want.face.normal, rtol=0, atol=1e-12)
         assert abs(got.face.offset - want.face.offset) < 1e-12
         assert abs(got.sigma_m - want.sigma_m) < 1e-12
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_pose_in_one_call_as_the_steps_one_by_one(frames, monkeypatch, tight):
+    """The pose's compiled steps in one call give the detections (pose, width, every
+    diagnostic) and the rejections of the steps one by one; ``tight`` gates (width, column
+    support, pocket opening, refit yaw) reject at each of the pose's checks."""
+    from palletpose.config import DetectorConfig
+
+    cfg = DetectorConfig()
+    if tight:
+        cfg = DetectorConfig.model_validate(
+            {
+                "width_gate": {"tolerance_m": 0.004},
+                "pose": {
+                    "min_column_support": 0.93,
+                    "min_pocket_opening": 0.9,
+                    "max_yaw_disagreement_deg": 0.4,
+                },
+            }
+        )
+    calls = []
+    real = det_mod._pose_compiled
+
+    def spy(*a):
+        got = real(*a)
+        calls.append(got is not None)
+        return got
+
+    monkeypatch.setattr(det_mod, "_pose_compiled", spy)
+    fused = [PalletDetector(cfg).detect(f.depth) for f in frames]
+    monkeypatch.setattr(det_mod, "_pose_compiled", lambda *a: None)
+    steps = [PalletDetector(cfg).detect(f.depth) for f in frames]
+    assert len(calls) >= 8 and all(calls)
+
+    def record(r):
+        dets = [
+            (d.pallet_type, d.face, d.score, d.T_camera_pallet.tobytes(), d.pockets.tobytes(),
+             d.yaw_deg, d.face_width_m, repr(d.diagnostics))
+            for d in r.detections
+        ]  # fmt: skip
+        return dets, [(x.stage, x.reason, x.value, x.threshold) for x in r.rejected]
+
+    assert [record(r) for r in fused] == [record(r) for r in steps]
+    stages = {(x.stage, x.reason.split(" (")[0]) for r in fused for x in r.rejected}
+    pose_checks = {x for x in stages if x[0] in ("pose", "width_gate")}
+    assert len(pose_checks) >= (3 if tight else 0), pose_checks
 
 
 def test_face_evidence_as_the_steps_one_by_one(frames, monkeypatch):

@@ -1356,6 +1356,7 @@ def test_outer_edges_match_numpy(monkeypatch):
         return real(*args)
 
     monkeypatch.setattr(D, "measure_outer_edges", spy)
+    monkeypatch.setattr(D, "_pose_compiled", lambda *a: None)  # the pose's steps one by one
     det = PalletDetector()
     for case in [
         Case("epal", "short", 1.5, 0.0, 5.0, 0.5, 10.0),

@@ -117,6 +117,7 @@ __all__ = [
     "polish_face",
     "polish_face_ranges",
     "pose_axes",
+    "pose_measure",
     "quad_row_bounds",
     "radix_order",
     "rail_run",
@@ -2182,9 +2183,33 @@ if HAVE_NUMBA:
 
     @njit
     def match_grid(
-        S, B, pad, boxes, vals, starts, widths, totals, min_cov, radius, count, unique_of, s0,
-        cell, t_widths, pockets, p_start, columns, c_start, bands, view, h_lo, min_open,
-        min_solid, min_score, max_matches, max_alternatives,
+        S,
+        B,
+        pad,
+        boxes,
+        vals,
+        starts,
+        widths,
+        totals,
+        min_cov,
+        radius,
+        count,
+        unique_of,
+        s0,
+        cell,
+        t_widths,
+        pockets,
+        p_start,
+        columns,
+        c_start,
+        bands,
+        view,
+        h_lo,
+        min_open,
+        min_solid,
+        min_score,
+        max_matches,
+        max_alternatives,
     ):  # pragma: no cover - compiled
         """``template.match_templates``' compiled steps in one call: ``grid_integrals`` of the
         solid ``S`` and through ``B`` grids, ``score_templates``, the candidates template by
@@ -3853,6 +3878,104 @@ if HAVE_NUMBA:
         return T, pockets, np.dot(ax, np.array([r0, r1, r2])), np.dot(a, b)
 
     @njit
+    def pose_measure(
+        level,
+        s,
+        h,
+        dist,
+        missing,
+        vp,
+        fn,
+        foff,
+        origin,
+        ref,
+        refit_cols,
+        s_center,
+        t_solid,
+        h_lo,
+        h_top,
+        iters,
+        min_sigma,
+        missing_weight,
+        lateral,
+        lat_cols,
+        lat_h0,
+        lat_h1,
+        search_m,
+        shifts,
+        fine_bin,
+        share_cols,
+        share_top,
+        share_band_hi,
+        share_pockets,
+        share_band,
+        half_width,
+        edge_win,
+        edge_nbin,
+        edge_h0,
+        edge_h1,
+        half_h,
+        rows,
+        offset,
+        pocket_centers,
+        forward,
+    ):  # pragma: no cover - compiled
+        """``PalletDetector._pose``'s compiled steps in one call, as it calls them:
+        ``refit_columns``, the samples against the refitted face (``ray_crossings``), their
+        weights in the tighter solid band (``classify_weights``), the lateral offset
+        (``lateral_offset``; none unless ``lateral``), the final pose's shares
+        (``face_shares``), both outer edges (``outer_edge``) and the pose (``pose_axes``).
+        The caller judges them in its order. Returns (ok, normal, offset, origin, sigma,
+        samples, lateral offset, profile rms, profile samples, the four share counts, left
+        and right edge (NaN: none), T, pockets, yaw sine and cosine terms); not ok: the
+        refit found too few samples (the rest unset)."""
+        ok, n, off, org, sigma, count = refit_columns(
+            level, s, h, dist, vp, fn, foff, origin, ref, refit_cols, s_center, t_solid,
+            h_lo, h_top, iters, min_sigma,
+        )  # fmt: skip
+        nan = np.nan
+        if not ok:
+            return (
+                False, n, off, org, sigma, count, 0.0, nan, 0, 0, 0, 0, 0, nan, nan,
+                np.zeros((4, 4)), np.zeros((0, 3)), 0.0, 0.0,
+            )  # fmt: skip
+        lat = np.empty(2)
+        lat[0] = n[1]
+        lat[1] = -n[0]
+        s2, h2, d2 = ray_crossings(level, vp, n, off, org, lat, ref)
+        t_fine = min(t_solid, max(0.004, 3.0 * sigma))
+        solid, through = classify_weights(d2, missing, t_fine / 3.0, missing_weight)
+        ds = 0.0
+        prof_rms = nan
+        n_prof = 0
+        if lateral:
+            if lat_cols.shape[0] >= 2:
+                ds, prof_rms, n_prof = lateral_offset(
+                    s2, h2, solid, through, s_center, lat_cols, lat_h0, lat_h1, search_m,
+                    shifts, fine_bin,
+                )  # fmt: skip
+        s_c = s_center + ds
+        n_col, n_on, n_pk, n_behind = face_shares(
+            s2, h2, d2, missing, s_c, share_cols, share_top, share_band_hi, share_pockets,
+            share_band,
+        )  # fmt: skip
+        left = outer_edge(
+            s2, h2, solid, through, (s_c + -half_width) - edge_win, edge_nbin, edge_h0,
+            edge_h1, fine_bin, True,
+        )  # fmt: skip
+        right = outer_edge(
+            s2, h2, solid, through, (s_c + half_width) - edge_win, edge_nbin, edge_h0,
+            edge_h1, fine_bin, False,
+        )  # fmt: skip
+        T, pockets, yaw_y, yaw_x = pose_axes(
+            n, org, ref, s_c, half_h, rows, offset, pocket_centers, forward
+        )
+        return (
+            True, n, off, org, sigma, count, ds, prof_rms, n_prof, n_col, n_on, n_pk,
+            n_behind, left, right, T, pockets, yaw_y, yaw_x,
+        )  # fmt: skip
+
+    @njit
     def cluster_verdicts(
         order, bounds, extents, centroid, min_voxels, max_voxels, min_extent
     ):  # pragma: no cover - compiled
@@ -4510,6 +4633,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
     face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
     pcg_integers = pcg_choice = floor_fit_image = match_grid = None  # type: ignore[assignment]
+    pose_measure = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

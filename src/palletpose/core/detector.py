@@ -41,6 +41,11 @@ from palletpose.core.floor import (
 from palletpose.core.outliers import low_voxels_kept
 from palletpose.core.points import PreparedFrame, prepare_frame
 from palletpose.core.pose import (
+    FINE_BIN,
+    EdgeFit,
+    PlaneRefit,
+    _shifts,
+    _yaw_change,
     column_cores,
     column_mask,
     fit_lateral_offset,
@@ -637,17 +642,28 @@ class PalletDetector:
         cfg = self.config
         tmpl = m.template
         info = {"type": tmpl.pallet_type, "face": tmpl.face}
-        refit = refit_plane(
-            ev,
-            face,
-            tmpl,
-            m.s_center,
-            t_solid,
-            vp_level,
-            cfg.template.ignore_below_m,
-            cfg.pose,
-            min_sigma=sigma,
+        # Where numba is, every compiled step in one call; judged below in the steps' order.
+        fused = _pose_compiled(
+            ev, face, tmpl, m.s_center, t_solid, vp_level, lf, forward, sigma, cfg
         )
+        if fused is not None:
+            ok, n, off, o, r_sigma, r_count = fused[:6]
+            refit = None
+            if ok:
+                cur = FaceFrame(n, float(off), o, face.reference)
+                refit = PlaneRefit(cur, float(r_sigma), int(r_count), _yaw_change(face, cur))
+        else:
+            refit = refit_plane(
+                ev,
+                face,
+                tmpl,
+                m.s_center,
+                t_solid,
+                vp_level,
+                cfg.template.ignore_below_m,
+                cfg.pose,
+                min_sigma=sigma,
+            )
         if refit is None:
             return None, Rejection(
                 "pose",
@@ -669,19 +685,27 @@ class PalletDetector:
                 info,
             )
         f2 = refit.face
-        ev2 = ev.recross(vp_level, f2)
-        # Tighter solid band for the edges: the measured spread, not the worst-case threshold.
-        t_fine = np.minimum(t_solid, np.maximum(0.004, 3.0 * refit.sigma_m))
-        solid2, through2 = classify(ev2, t_fine / 3.0, self.config.template.missing_through_weight)
         s_c = m.s_center
-        if cfg.pose.refine_lateral:
-            ds, prof_rms, n_prof = fit_lateral_offset(ev2, solid2, through2, tmpl, s_c)
-            s_c += ds
+        if fused is not None:
+            ds, prof_rms, n_prof, n_col, n_on, n_pk, n_behind, left, right = fused[6:15]
+            s_c += float(ds)
+            prof_rms, n_prof = float(prof_rms), int(n_prof)
+            support = n_on / n_col if n_col >= 20 else None
+            opening = n_behind / n_pk if n_pk >= 20 else None
         else:
-            prof_rms, n_prof = float("nan"), 0
-        # Judged against the sensor's noise measured on this face, not the refit's own spread:
-        # a wrong model fits its columns loosely.
-        support, opening = verify_face(ev2, tmpl, s_c, max(2.5 * sigma, 0.008), cfg.template)
+            ev2 = ev.recross(vp_level, f2)
+            # Tighter solid band for the edges: the measured spread, not the worst-case
+            # threshold.
+            t_fine = np.minimum(t_solid, np.maximum(0.004, 3.0 * refit.sigma_m))
+            solid2, through2 = classify(ev2, t_fine / 3.0, cfg.template.missing_through_weight)
+            if cfg.pose.refine_lateral:
+                ds, prof_rms, n_prof = fit_lateral_offset(ev2, solid2, through2, tmpl, s_c)
+                s_c += ds
+            else:
+                prof_rms, n_prof = float("nan"), 0
+            # Judged against the sensor's noise measured on this face, not the refit's own
+            # spread: a wrong model fits its columns loosely.
+            support, opening = verify_face(ev2, tmpl, s_c, max(2.5 * sigma, 0.008), cfg.template)
         if support is not None and support < cfg.pose.min_column_support:
             return None, Rejection(
                 "pose",
@@ -702,7 +726,14 @@ class PalletDetector:
                 center(),
                 info,
             )
-        edges = measure_outer_edges(ev2, solid2, through2, tmpl, s_c, cfg.width_gate.tolerance_m)
+        if fused is not None:
+            edges = EdgeFit(
+                None if np.isnan(left) else float(left), None if np.isnan(right) else float(right)
+            )
+        else:
+            edges = measure_outer_edges(
+                ev2, solid2, through2, tmpl, s_c, cfg.width_gate.tolerance_m
+            )
         width = edges.width(s_c)
         if width is not None and abs(width - tmpl.width) > cfg.width_gate.tolerance_m:
             return None, Rejection(
@@ -715,18 +746,21 @@ class PalletDetector:
                 {**info, "tolerance_m": cfg.width_gate.tolerance_m},
             )
         # Pose in level coordinates, then in the input frame.
-        if _k.HAVE_NUMBA:
-            T, pockets, yaw_y, yaw_x = _k.pose_axes(
-                np.asarray(f2.normal, dtype=np.float64),
-                np.asarray(f2.origin_ab, dtype=np.float64),
-                float(f2.reference),
-                float(s_c),
-                tmpl.height / 2,
-                lf.rows,
-                float(lf.offset),
-                np.array([p.center for p in tmpl.pockets], dtype=np.float64).reshape(-1, 2),
-                np.asarray(forward, dtype=np.float64),
-            )
+        if fused is not None or _k.HAVE_NUMBA:
+            if fused is not None:
+                T, pockets, yaw_y, yaw_x = fused[15:]
+            else:
+                T, pockets, yaw_y, yaw_x = _k.pose_axes(
+                    np.asarray(f2.normal, dtype=np.float64),
+                    np.asarray(f2.origin_ab, dtype=np.float64),
+                    float(f2.reference),
+                    float(s_c),
+                    tmpl.height / 2,
+                    lf.rows,
+                    float(lf.offset),
+                    _pose_tables(tmpl, cfg)[6],
+                    np.asarray(forward, dtype=np.float64),
+                )
             # yaw_deg_of's arctan2 and degrees (numpy's, which libm's do not always equal)
             yaw = float(np.degrees(np.arctan2(yaw_y, yaw_x)))
             x, z, c = T[:3, 0].copy(), T[:3, 2].copy(), T[:3, 3].copy()
@@ -793,6 +827,78 @@ class PalletDetector:
     ) -> DetectionResult:
         timer.ms["total"] = 1000.0 * (time.perf_counter() - t_start)
         return DetectionResult(detections, rejected, floor, dict(timer.ms), n_candidates, warnings)
+
+
+def _pose_tables(tmpl: FaceTemplate, cfg: DetectorConfig) -> tuple:
+    """The template's arrays and bounds the pose steps pass the compiled calls (kept per
+    template and configuration: a template's are built once, not for every pose)."""
+    tc, pc = cfg.template, cfg.pose
+    key = (id(tmpl), tc.ignore_below_m, cfg.width_gate.tolerance_m, pc.refine_lateral)
+    hit = _POSE_TABLES.get(key)
+    if hit is not None and hit[0] is tmpl:
+        return hit[1]
+    f32 = np.float32
+    h_lo = tc.ignore_below_m
+    band_lo, band_hi = tmpl.pocket_band
+    lat_h0, lat_h1 = max(band_lo + 0.01, 0.03), band_hi - 0.01  # fit_lateral_offset's band
+    if lat_h1 <= lat_h0:
+        lat_h0, lat_h1 = band_lo, band_hi
+    edge_h0 = max(band_lo + 0.01, 0.03)  # measure_outer_edges' band and window
+    edge_h1 = max(edge_h0 + 0.01, band_hi - 0.01)
+    win = cfg.width_gate.tolerance_m + 0.04
+    table = (
+        np.array(column_cores(tmpl), dtype=np.float64).reshape(-1, 2),  # refit_plane's
+        np.asarray(tmpl.columns, np.float64).reshape(-1, 2),
+        (float(lat_h0), float(lat_h1)),
+        # _face_shares_compiled's
+        np.array([(lo, hi, h_lo) for lo, hi in column_cores(tmpl)], dtype=f32).reshape(-1, 3),
+        np.array(_pocket_cores(tmpl, h_lo), dtype=f32).reshape(-1, 4),
+        (float(win), int(np.ceil(2 * win / FINE_BIN)), float(edge_h0), float(edge_h1)),
+        np.array([p.center for p in tmpl.pockets], dtype=np.float64).reshape(-1, 2),
+    )
+    if len(_POSE_TABLES) > 256:
+        _POSE_TABLES.clear()
+    _POSE_TABLES[key] = (tmpl, table)
+    return table
+
+
+_POSE_TABLES: dict[tuple, tuple[FaceTemplate, tuple]] = {}
+
+
+def _pose_compiled(
+    ev, face: FaceFrame, tmpl: FaceTemplate, s_center: float, t_solid, vp_level: F64,
+    lf: LevelFrame, forward: F64, sigma: float, cfg: DetectorConfig,
+) -> tuple | None:  # fmt: skip
+    """``PalletDetector._pose``'s compiled steps in one call (``_kernels.pose_measure``), with
+    the arguments the steps one by one pass them; None where those take another path (no
+    numba, float64 samples, no samples)."""
+    contiguous = ev.level.flags.c_contiguous or ev.level.flags.f_contiguous
+    if not (_k.HAVE_NUMBA and len(ev.s) and contiguous):
+        return None
+    if not (ev.s.dtype == ev.h.dtype == ev.dist.dtype == ev.level.dtype == np.float32):
+        return None
+    refit_cols, lat_cols, (lat_h0, lat_h1), share_cols, share_pockets, edge, centers = _pose_tables(
+        tmpl, cfg
+    )
+    win, nbin, edge_h0, edge_h1 = edge
+    f32 = np.float32
+    missing = ev.missing if ev.missing is not None else np.zeros(len(ev.s), bool)
+    return _k.pose_measure(
+        ev.level, ev.s, ev.h, ev.dist, missing,
+        np.asarray(vp_level, dtype=np.float64),
+        np.asarray(face.normal, dtype=np.float64), float(face.offset),
+        np.asarray(face.origin_ab, dtype=np.float64), float(face.reference),
+        refit_cols, float(s_center), float(t_solid), float(cfg.template.ignore_below_m),
+        float(tmpl.height - 0.005), cfg.pose.iterations, float(sigma),
+        float(cfg.template.missing_through_weight),
+        bool(cfg.pose.refine_lateral), lat_cols, lat_h0, lat_h1, 0.025, _shifts(0.025),
+        FINE_BIN,
+        share_cols, f32(tmpl.height - 0.005), f32(tmpl.pocket_band[1]), share_pockets,
+        f32(max(2.5 * sigma, 0.008)),
+        tmpl.width / 2, win, nbin, edge_h0, edge_h1,
+        tmpl.height / 2, lf.rows, float(lf.offset), centers,
+        np.asarray(forward, dtype=np.float64),
+    )  # fmt: skip
 
 
 def verify_face(
