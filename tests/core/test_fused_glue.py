@@ -540,3 +540,31 @@ def test_floor_samples_as_the_sample_and_its_range_order(frames):
             seen["drawn" if len(want_pts) == cfg.sample_points else "all"] += 1
         assert g1.integers(0, 1 << 30, 8).tolist() == g2.integers(0, 1 << 30, 8).tolist()
     assert min(seen.values()) >= 1, seen
+
+
+def test_level_frame_at_as_numpy_computes_it():
+    """The level axes and the viewpoint in level coordinates, compiled, are numpy's bit for
+    bit (signed zeros included), on views looking straight down the floor normal too (both
+    of ``level_frame``'s fallback axes)."""
+    from palletpose.core.band import level_frame, level_frame_at
+    from palletpose.types import FloorEstimate
+
+    rng = np.random.default_rng(0)
+    for i in range(3000):
+        n = rng.normal(size=3) * rng.uniform(0.1, 10)
+        if i % 5 == 0:
+            n = np.array([0.01, -1.0, 0.02]) + rng.normal(size=3) * 0.01
+        forward = rng.normal(size=3) if i % 7 else np.array([0.0, 0.0, 1.0])
+        if i % 11 == 0:
+            forward = n * rng.uniform(0.5, 2)  # along the normal: the first fallback
+        if i % 13 == 0:  # along x: the second one
+            n = np.array([1.0, 0.0, 0.0]) * rng.uniform(0.5, 2)
+            forward = n.copy()
+        vp = rng.normal(size=3) if i % 2 else np.zeros(3)
+        fl = FloorEstimate(n, float(rng.normal()), "fitted", 0, 0.0, 0.0, 0.0, 0.0)
+        got, got_vp = level_frame_at(fl, forward, vp)
+        want = level_frame(fl, forward)
+        for a in ("e_a", "e_b", "e_h"):
+            assert getattr(got, a).tobytes() == getattr(want, a).tobytes(), (i, a)
+        assert got.offset == want.offset
+        assert got_vp.tobytes() == want.to_level(vp[None, :])[0].tobytes(), i

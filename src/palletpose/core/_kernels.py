@@ -100,6 +100,7 @@ __all__ = [
     "lattice_above",
     "lattice_median",
     "lattice_pixels",
+    "level_axes",
     "map_rects",
     "match_grid",
     "median",
@@ -3822,6 +3823,29 @@ if HAVE_NUMBA:
         return m, np.sqrt(_numpy_sum(sq[:m]) / m)
 
     @njit
+    def level_axes(normal, forward, viewpoint, offset):  # pragma: no cover - compiled
+        """``band.level_frame``'s axes (forward ``e_a``, left ``e_b``, up ``e_h``) from the
+        floor ``normal`` and the viewing direction, and the ``viewpoint`` in level
+        coordinates (``LevelFrame.to_level``), as numpy computes them: its norms and products
+        are BLAS dots, the cross products ``geometry.cross3``'s."""
+        up = normal / np.sqrt(np.dot(normal, normal))
+        f = forward - up * np.dot(forward, up)
+        if np.sqrt(np.dot(f, f)) < 1e-6:  # looking straight down: any horizontal axis
+            f = np.array(_cross3(up[0], up[1], up[2], 1.0, 0.0, 0.0))
+            if np.sqrt(np.dot(f, f)) < 1e-6:
+                f = np.array(_cross3(up[0], up[1], up[2], 0.0, 1.0, 0.0))
+        f = f / np.sqrt(np.dot(f, f))
+        left = np.array(_cross3(up[0], up[1], up[2], f[0], f[1], f[2]))
+        cols = np.empty((3, 3))
+        for i in range(3):
+            cols[i, 0] = f[i]
+            cols[i, 1] = left[i]
+            cols[i, 2] = up[i]
+        vp = np.dot(viewpoint.reshape((1, 3)), cols)[0]
+        vp[2] += offset
+        return f, left, up, vp
+
+    @njit
     def point_from_level(q, rows, offset):  # pragma: no cover - compiled
         """``LevelFrame.from_level`` of one level point ``q`` (3,): its height less ``offset``,
         times ``rows`` (numpy's BLAS product of a 1×3 by a 3×3), as three floats."""
@@ -4633,7 +4657,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
     face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
     pcg_integers = pcg_choice = floor_fit_image = match_grid = None  # type: ignore[assignment]
-    pose_measure = None  # type: ignore[assignment]
+    pose_measure = level_axes = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

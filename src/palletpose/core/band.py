@@ -21,7 +21,15 @@ from palletpose.core.points import PreparedFrame, ray_row_bounds, ray_table
 from palletpose.geometry import cross3
 from palletpose.types import FloorEstimate
 
-__all__ = ["BandPoints", "LevelFrame", "VoxelSet", "band_points", "level_frame", "voxelize"]
+__all__ = [
+    "BandPoints",
+    "LevelFrame",
+    "VoxelSet",
+    "band_points",
+    "level_frame",
+    "level_frame_at",
+    "voxelize",
+]
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -83,6 +91,22 @@ class LevelFrame:
 
     def dir_from_level(self, v: NDArray) -> NDArray:
         return np.asarray(v, dtype=np.float64) @ self._rows
+
+
+def level_frame_at(floor: FloorEstimate, forward: F64, viewpoint: F64) -> tuple[LevelFrame, F64]:
+    """:func:`level_frame` and the ``viewpoint`` in its level coordinates (``to_level``): in
+    one compiled call where numba is (the same values; numpy's calls on 3-vectors cost
+    ~30 us a frame)."""
+    if _k.HAVE_NUMBA:
+        e_a, e_b, e_h, vp = _k.level_axes(
+            np.asarray(floor.normal, dtype=np.float64),
+            np.asarray(forward, dtype=np.float64),
+            np.asarray(viewpoint, dtype=np.float64),
+            float(floor.offset),
+        )
+        return LevelFrame(e_a, e_b, e_h, float(floor.offset)), vp
+    lf = level_frame(floor, forward)
+    return lf, lf.to_level(np.asarray(viewpoint, dtype=np.float64)[None, :])[0]
 
 
 def level_frame(floor: FloorEstimate, forward: F64) -> LevelFrame:

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from palletpose.catalogue import FaceTemplate, PalletType, get_pallet_type, load_catalogue
 from palletpose.config import DetectorConfig
 from palletpose.core import _kernels as _k
-from palletpose.core.band import LevelFrame, VoxelSet, band_points, level_frame, voxelize
+from palletpose.core.band import LevelFrame, VoxelSet, band_points, level_frame_at, voxelize
 from palletpose.core.clustering import Cluster, cluster_voxels
 from palletpose.core.face_plane import (
     FACE_FIT_MAX_H,
@@ -262,7 +262,7 @@ class PalletDetector:
             except FloorFitError as e:
                 rejected.append(Rejection("floor", str(e)))
                 return self._result([], rejected, None, timer, t_start, 0, warnings)
-        lf = level_frame(floor, prep.forward)
+        lf, vp_level = level_frame_at(floor, prep.forward, prep.viewpoint)
         with timer.stage("band"):
             band = band_points(prep, floor, noise, lf, cfg.points, cfg.band)
         with timer.stage("voxels"):
@@ -271,7 +271,6 @@ class PalletDetector:
             clusters, rej = cluster_voxels(vox, cfg.cluster)
             rejected.extend(rej)
         cache = FrameCache(prep, lf)
-        vp_level = lf.to_level(prep.viewpoint[None, :].astype(np.float64))[0]
         detections: list[Detection] = []
         vp_ab32 = vp_level[:2].astype(np.float32)
         with timer.stage("outliers"):
