@@ -568,3 +568,33 @@ def test_level_frame_at_as_numpy_computes_it():
             assert getattr(got, a).tobytes() == getattr(want, a).tobytes(), (i, a)
         assert got.offset == want.offset
         assert got_vp.tobytes() == want.to_level(vp[None, :])[0].tobytes(), i
+
+
+def test_tracked_and_mounted_floor_samples_in_one_call_as_drawn(frames):
+    """The samples a tracked floor and a mount's noise take (one compiled call drawing from
+    the generator's words) are those ``_sampled_and_ranged`` draws with the generator, and
+    the count below ``min_inliers`` the same (sparse and almost empty views)."""
+    from dataclasses import replace as dc_replace
+
+    from palletpose.config import FloorConfig, PointsConfig
+    from palletpose.core import floor as F
+    from palletpose.core.points import prepare_frame
+
+    seen = {"ranged": 0, "too few": 0}
+    for i, f in enumerate(frames):
+        depth = f.depth.depth.copy()
+        if i % 3 == 1:
+            depth[np.random.default_rng(i).random(depth.shape) < 0.93] = 0
+        if i % 4 == 2:
+            depth[:] = 0
+            depth[-1, ::50] = 2.0
+        prep = prepare_frame(dc_replace(f.depth, depth=depth), PointsConfig())
+        for cfg in (FloorConfig(), FloorConfig(min_inliers=500)):
+            n, got = F._samples_ranged(prep, cfg)
+            pts, want = F._sampled_and_ranged(prep, cfg, F.fresh_generator(cfg.seed, "floor"))
+            assert n == len(pts) and (got is None) == (want is None)
+            if want is not None:
+                pairs = zip(got[0] + got[1], want[0] + want[1], strict=True)
+                assert all(_same(a, b) for a, b in pairs)
+            seen["too few" if want is None else "ranged"] += 1
+    assert min(seen.values()) >= 2, seen

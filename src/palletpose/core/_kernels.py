@@ -86,6 +86,7 @@ __all__ = [
     "floor_ranges",
     "floor_refine_pick",
     "floor_samples",
+    "floor_samples_image",
     "floor_scores",
     "floor_seeds",
     "fringe_share",
@@ -4176,6 +4177,28 @@ if HAVE_NUMBA:
         return pts, rng_pts, thresh, order, pts_r, rng_r, thr_r
 
     @njit
+    def floor_samples_image(
+        depth, rx, ry, r0, step, sample_points, words, vp, inlier_m, quad, min_samples
+    ):  # pragma: no cover - compiled
+        """``floor._sampled_and_ranged`` of a depth image in one call, drawing from PCG64's
+        ``words`` (moved on) as it draws from its Generator: the lattice's valid pixels, the
+        sample of them, and ``floor_samples`` when there are at least ``min_samples``.
+        Returns (the sample count, then ``floor_samples``' values; empty below that)."""
+        rr, cc = lattice_pixels(depth, r0, step)
+        pick = np.empty(0, np.int64)
+        if len(rr) > sample_points:
+            pick = pcg_choice(words, len(rr), sample_points)
+        n_pts = len(pick) if len(pick) else len(rr)
+        if n_pts < min_samples:
+            rr = rr[:0]
+            cc = cc[:0]
+            pick = pick[:0]
+        pts, rng_pts, thresh, order, pts_r, rng_r, thr_r = floor_samples(
+            depth, rx, ry, rr, cc, pick, vp, inlier_m, quad
+        )
+        return n_pts, pts, rng_pts, thresh, order, pts_r, rng_r, thr_r
+
+    @njit
     def floor_fit_image(
         depth,
         rx,
@@ -4657,7 +4680,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
     face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
     pcg_integers = pcg_choice = floor_fit_image = match_grid = None  # type: ignore[assignment]
-    pose_measure = level_axes = None  # type: ignore[assignment]
+    pose_measure = level_axes = floor_samples_image = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]
     widest_opening = widest_band_gap = rail_run = None  # type: ignore[assignment]
     template_maps_of = map_rects = None  # type: ignore[assignment]

@@ -194,6 +194,30 @@ def _sampled_and_ranged(
     return pts, ((rng_pts, thresh), (order, pts_r, rng_r, thr_r))
 
 
+def _samples_ranged(frame: PreparedFrame, config: FloorConfig) -> tuple[int, _Ranged | None]:
+    """The sample count and :func:`_sampled_and_ranged`'s ranged samples drawn from the floor
+    seed's generator; for a depth image where numba is, in one compiled call drawing from
+    the generator's state words (the same values, without the generator's ~0.1 ms a frame)."""
+    if not (_k.HAVE_NUMBA and frame.organized):
+        pts, ranged = _sampled_and_ranged(frame, config, fresh_generator(config.seed, "floor"))
+        return len(pts), ranged
+    assert frame.depth is not None
+    n_pts, pts, rng_pts, thresh, order, pts_r, rng_r, thr_r = _k.floor_samples_image(
+        frame.depth,
+        *frame.slopes(),
+        *_lattice_of(frame, config),
+        int(config.sample_points),
+        fresh_words(config.seed, "floor"),
+        np.asarray(frame.viewpoint, dtype=np.float64),
+        float(config.inlier_m),
+        float(config.inlier_quadratic),
+        max(3, int(config.min_inliers)),
+    )
+    if n_pts < max(3, config.min_inliers):
+        return int(n_pts), None
+    return int(n_pts), ((rng_pts, thresh), (order, pts_r, rng_r, thr_r))
+
+
 def _floor_draw(
     frame: PreparedFrame, config: FloorConfig, rng: np.random.Generator
 ) -> tuple[NDArray, NDArray, NDArray]:
@@ -496,10 +520,9 @@ def track_floor(
     ``min_inliers`` or when the plane moved more than ``track_max_step_deg`` or
     ``track_max_step_m`` (camera height) from ``prior``: the previous floor is then out of
     view or the refinement slid onto another surface."""
-    rng = fresh_generator(config.seed, "floor")
-    pts, ranged = _sampled_and_ranged(frame, config, rng)
+    n_pts, ranged = _samples_ranged(frame, config)
     if ranged is None:
-        return TrackLost(f"only {len(pts)} floor samples (need {config.min_inliers})", True)
+        return TrackLost(f"only {n_pts} floor samples (need {config.min_inliers})", True)
     _, (_, pts_r, rng_r, thr_r) = ranged
     normal, offset, mask_r, _, noise = _refine_floor(
         pts_r,
@@ -539,8 +562,7 @@ def noise_about_plane(
     and rms: the samples a fit would draw, inliers within the range-dependent threshold,
     tightened to the measured noise as the refinement does, the plane held fixed. No noise
     (zeros) when too little floor is in view."""
-    rng = fresh_generator(config.seed, "floor")
-    _, ranged = _sampled_and_ranged(frame, config, rng)
+    _, ranged = _samples_ranged(frame, config)
     if ranged is None:
         return FloorNoise(0.0, 0.0), 0, 0.0
     _, (_, pts_r, rng_r, thr_r) = ranged
