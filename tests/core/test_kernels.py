@@ -148,18 +148,18 @@ def test_floor_fit_chooses_as_numpy(frame, monkeypatch):
     pts = F._sample_floor_points(prep, cfg, np.random.default_rng(4))
     got = []
     seeds: list[float] = []  # the seeds' offsets: compiled path, then numpy's
-    real_pick, real_refine = K.floor_refine_pick, F._refine_floor
+    real_fit, real_refine = K.floor_fit_samples, F._refine_floor
 
-    def spy_pick(*a):  # the compiled path merges and refines its seeds inside one call
-        out = real_pick(*a)
-        seeds.extend(float(a[4][k]) for k in out[5])  # the seeds it kept
+    def spy_fit(*a):  # the compiled path merges and refines its seeds inside one call
+        out = real_fit(*a)
+        seeds.extend(float(o) for o in out[9])  # the offsets of the seeds it refined
         return out
 
     def spy_refine(*a, **kw):
         seeds.append(float(a[4]))
         return real_refine(*a, **kw)
 
-    monkeypatch.setattr(K, "floor_refine_pick", spy_pick)
+    monkeypatch.setattr(K, "floor_fit_samples", spy_fit)
     monkeypatch.setattr(F, "_refine_floor", spy_refine)
     for numba in (True, False):
         monkeypatch.setattr(K, "HAVE_NUMBA", numba)

@@ -78,8 +78,8 @@ __all__ = [
     "fine_profile",
     "floor_by_range",
     "floor_final_noise",
-    "floor_fit_drawn",
     "floor_fit_image",
+    "floor_fit_samples",
     "floor_hypotheses",
     "floor_lowest",
     "floor_noise_about",
@@ -4220,36 +4220,32 @@ if HAVE_NUMBA:
         h_same,
     ):  # pragma: no cover - compiled
         """``floor.estimate_floor``'s fit of a depth image in one call, drawing from PCG64's
-        ``words`` (moved on) as the numpy steps draw from its Generator: the valid pixels of
-        the lattice ``depth[r0::step, ::step]`` (``lattice_pixels``), a sample of
-        ``sample_points`` of them (``floor._floor_draw``), the hypotheses' point triples
-        (``floor._fit_floor``), then ``floor_fit_drawn``. Returns its values; status 3: fewer
-        samples (the last value) than ``min_inliers`` or 3."""
-        rr, cc = lattice_pixels(depth, r0, step)
-        pick = np.empty(0, np.int64)
-        if len(rr) > sample_points:
-            pick = pcg_choice(words, len(rr), sample_points)
-        n_pts = len(pick) if len(pick) else len(rr)
+        ``words`` (moved on) as the numpy steps draw from its Generator: the samples
+        (``floor_samples_image``), the hypotheses' point triples (``floor._fit_floor``), then
+        ``floor_fit_samples``. Returns its values; status 3: fewer samples (the last value)
+        than ``min_inliers`` or 3."""
+        n_pts, pts, _, thresh, order, pts_r, rng_r, thr_r = floor_samples_image(
+            depth, rx, ry, r0, step, sample_points, words, vp, inlier_m, quad,
+            max(3, min_inliers),
+        )  # fmt: skip
         if n_pts < max(3, min_inliers):
-            return 3, np.zeros(3), 0.0, 0.0, 0.0, 0, 0.0, n_pts
+            return 3, np.zeros(3), 0.0, np.zeros(0, np.bool_), 0.0, 0.0, 0, 0.0, n_pts, np.zeros(0)
         idx = pcg_integers(words, n_pts, 3 * iterations).reshape((iterations, 3))
-        return floor_fit_drawn(
-            depth, rx, ry, rr, cc, pick, idx, vp, inlier_m, quad, up, cos_tilt, min_inliers,
+        return floor_fit_samples(
+            pts, thresh, order, pts_r, rng_r, thr_r, idx, vp, up, cos_tilt, min_inliers,
             cos_par, cos_seed, cos_same, h_same,
         )  # fmt: skip
 
     @njit
-    def floor_fit_drawn(
-        depth,
-        rx,
-        ry,
-        rr,
-        cc,
-        pick,
+    def floor_fit_samples(
+        pts,
+        thresh,
+        order,
+        pts_r,
+        rng_r,
+        thr_r,
         idx,
         vp,
-        inlier_m,
-        quad,
         up,
         cos_tilt,
         min_inliers,
@@ -4258,21 +4254,21 @@ if HAVE_NUMBA:
         cos_same,
         h_same,
     ):  # pragma: no cover - compiled
-        """``floor.estimate_floor``'s fit of a depth image after its draws (the lattice pixels
-        ``rr``, ``cc``, the sample ``pick`` of them, the hypotheses' point triples ``idx``), in
-        one call: ``floor_samples``, ``floor_hypotheses``, the offsets (numpy's einsum, in its
-        order of the products), ``msac_costs``, ``floor_lowest``, ``floor_seeds`` (from the
-        costs in order), ``floor_refine_pick`` and ``inlier_rms`` of the samples, each as
-        ``floor._fit_floor_compiled`` and ``floor._estimate`` call them. Returns (status,
-        normal, offset, c0, c2, inliers, rms, best count): status 1, no near-horizontal
-        hypothesis; 2, the best one's inliers (the last value) fewer than ``min_inliers``."""
-        pts, _, thresh, order, pts_r, rng_r, thr_r = floor_samples(
-            depth, rx, ry, rr, cc, pick, vp, inlier_m, quad
-        )
+        """``floor._fit_floor`` after its draws, and ``floor._estimate``'s inlier count and
+        rms, in one call: the samples ``pts`` with their thresholds, their range ``order`` and
+        the range-sorted copies (``floor_samples``' values), the hypotheses through the point
+        triples ``idx`` (``floor_hypotheses``), their offsets (numpy's einsum, in its order of
+        the products), ``msac_costs``, ``floor_lowest``, ``floor_seeds`` (the costs in stable
+        order), ``floor_refine_pick`` and ``inlier_rms``. Returns (status, normal, offset,
+        inlier mask (the samples' order), c0, c2, inliers, rms, best count, the offsets of
+        the seeds refined): status 1, no near-horizontal hypothesis; 2, the best one's
+        inliers (the best count) fewer than ``min_inliers``."""
         n, a = floor_hypotheses(pts, idx, up, cos_tilt)
         z3 = np.zeros(3)
+        no_mask = np.zeros(0, np.bool_)
+        none = np.zeros(0)
         if len(n) == 0:
-            return 1, z3, 0.0, 0.0, 0.0, 0, 0.0, 0
+            return 1, z3, 0.0, no_mask, 0.0, 0.0, 0, 0.0, 0, none
         off = np.empty(len(n))
         for k in range(len(n)):
             # -np.einsum("ij,ij->i", n, a): its loop pairs the first and third products
@@ -4281,14 +4277,14 @@ if HAVE_NUMBA:
         best = np.argmin(cost)
         best_count = counts[best]
         if best_count < min_inliers:
-            return 2, z3, 0.0, 0.0, 0.0, 0, 0.0, best_count
+            return 2, z3, 0.0, no_mask, 0.0, 0.0, 0, 0.0, best_count, none
         best = floor_lowest(n, off, counts, best, vp, cos_par)
         seeds = floor_seeds(n, off, np.argsort(cost, kind="mergesort"), best, 3, cos_seed, 0.01)
-        normal, offset, mask, c0, c2, _ = floor_refine_pick(
+        normal, offset, mask, c0, c2, kept = floor_refine_pick(
             pts_r, rng_r, thr_r, n, off, seeds, up, vp, cos_par, order, cos_same, h_same
         )
         count, rms = inlier_rms(pts, normal, offset, mask)
-        return 0, normal, offset, c0, c2, count, rms, best_count
+        return 0, normal, offset, mask, c0, c2, count, rms, best_count, off[kept]
 
     @njit
     def floor_by_range(pts, rng, thr, order):  # pragma: no cover - compiled
@@ -4678,7 +4674,7 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     refit_columns = check_parts = clean_states = None  # type: ignore[assignment]
     part_integrals = classify_weights = face_roi = None  # type: ignore[assignment]
     knn_mean_distances = face_evidence = numpy_arange = None  # type: ignore[assignment]
-    face_voxels_each = floor_samples = floor_fit_drawn = None  # type: ignore[assignment]
+    face_voxels_each = floor_samples = floor_fit_samples = None  # type: ignore[assignment]
     pcg_integers = pcg_choice = floor_fit_image = match_grid = None  # type: ignore[assignment]
     pose_measure = level_axes = floor_samples_image = None  # type: ignore[assignment]
     score_templates = generic_alternations = None  # type: ignore[assignment]

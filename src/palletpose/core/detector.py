@@ -48,7 +48,9 @@ from palletpose.core.pose import (
     _yaw_change,
     column_cores,
     column_mask,
+    edge_window,
     fit_lateral_offset,
+    lateral_band,
     measure_outer_edges,
     refit_plane,
 )
@@ -836,23 +838,14 @@ def _pose_tables(tmpl: FaceTemplate, cfg: DetectorConfig) -> tuple:
     hit = _POSE_TABLES.get(key)
     if hit is not None and hit[0] is tmpl:
         return hit[1]
-    f32 = np.float32
-    h_lo = tc.ignore_below_m
-    band_lo, band_hi = tmpl.pocket_band
-    lat_h0, lat_h1 = max(band_lo + 0.01, 0.03), band_hi - 0.01  # fit_lateral_offset's band
-    if lat_h1 <= lat_h0:
-        lat_h0, lat_h1 = band_lo, band_hi
-    edge_h0 = max(band_lo + 0.01, 0.03)  # measure_outer_edges' band and window
-    edge_h1 = max(edge_h0 + 0.01, band_hi - 0.01)
-    win = cfg.width_gate.tolerance_m + 0.04
+    lat_h0, lat_h1 = lateral_band(tmpl)
+    edge_h0, edge_h1, win, nbin = edge_window(tmpl, cfg.width_gate.tolerance_m)
     table = (
         np.array(column_cores(tmpl), dtype=np.float64).reshape(-1, 2),  # refit_plane's
         np.asarray(tmpl.columns, np.float64).reshape(-1, 2),
         (float(lat_h0), float(lat_h1)),
-        # _face_shares_compiled's
-        np.array([(lo, hi, h_lo) for lo, hi in column_cores(tmpl)], dtype=f32).reshape(-1, 3),
-        np.array(_pocket_cores(tmpl, h_lo), dtype=f32).reshape(-1, 4),
-        (float(win), int(np.ceil(2 * win / FINE_BIN)), float(edge_h0), float(edge_h1)),
+        *_share_cores(tmpl, tc.ignore_below_m),
+        (float(win), nbin, float(edge_h0), float(edge_h1)),
         np.array([p.center for p in tmpl.pockets], dtype=np.float64).reshape(-1, 2),
     )
     if len(_POSE_TABLES) > 256:
@@ -1081,14 +1074,21 @@ def _pocket_cores(tmpl: FaceTemplate, h_lo: float) -> list[tuple[float, float, f
     return cores
 
 
+def _share_cores(tmpl: FaceTemplate, h_lo: float) -> tuple[NDArray, NDArray]:
+    """``_kernels.face_shares``' column rows (lo, hi, h_lo) and pocket cores (s lo, s hi, h lo,
+    h hi) of a template, float32 (the bounds numpy compares the float32 samples with)."""
+    f32 = np.float32
+    cols = np.array([(lo, hi, h_lo) for lo, hi in column_cores(tmpl)], dtype=f32).reshape(-1, 3)
+    return cols, np.array(_pocket_cores(tmpl, h_lo), dtype=f32).reshape(-1, 4)
+
+
 def _face_shares_compiled(
     ev, tmpl: FaceTemplate, s_c: float, band: float, h_lo: float
 ) -> tuple[float | None, float | None]:
     """:func:`verify_face` in one compiled pass; its bounds are those numpy compares the
     float32 samples with (each Python float rounded to float32)."""
     f32 = np.float32
-    cols = np.array([(lo, hi, h_lo) for lo, hi in column_cores(tmpl)], dtype=f32).reshape(-1, 3)
-    pockets = _pocket_cores(tmpl, h_lo)
+    cols, pockets = _share_cores(tmpl, h_lo)
     missing = ev.missing if ev.missing is not None else np.zeros(len(ev.s), bool)
     n_col, n_on, n_pk, n_behind = _k.face_shares(
         ev.s,
@@ -1099,7 +1099,7 @@ def _face_shares_compiled(
         cols,
         f32(tmpl.height - 0.005),
         f32(tmpl.pocket_band[1]),
-        np.array(pockets, dtype=f32).reshape(-1, 4),
+        pockets,
         f32(band),
     )
     support = n_on / n_col if n_col >= 20 else None

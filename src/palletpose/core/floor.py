@@ -325,7 +325,8 @@ def _fit_floor(
         best = int(lowest)
     # Refine the best few distinct hypotheses; their local optima can differ on a noisy or
     # cluttered floor, so the winner is chosen after refinement, by a common noise model.
-    order = [best] + [int(k) for k in np.argsort(cost) if k != best]
+    # (a stable order, as the compiled fit's: equal costs keep their hypotheses' order)
+    order = [best] + [int(k) for k in np.argsort(cost, kind="stable") if k != best]
     seeds: list[int] = []
     for k in order:
         if len(seeds) == 3:
@@ -363,29 +364,46 @@ def _fit_floor_compiled(
     viewpoint: F64,
     config: FloorConfig,
 ) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
-    """:func:`_fit_floor` after its draw, in three compiled calls around the two numpy steps
-    whose rounding the compiled code does not share (the offsets' einsum, the cost order)."""
-    up = np.asarray(up_prior, dtype=np.float64)
-    vp = np.asarray(viewpoint, dtype=np.float64)
-    pts = np.ascontiguousarray(pts, dtype=np.float64)
-    n, a = _k.floor_hypotheses(pts, idx, up, float(np.cos(np.radians(config.max_tilt_deg))))
-    if not len(n):
-        raise FloorFitError("no near-horizontal plane among the floor hypotheses")
-    off = -np.einsum("ij,ij->i", n, a)
-    cost, counts = _k.msac_costs(pts, n, off, thresh)
-    best = int(np.argmin(cost))
-    if counts[best] < config.min_inliers:
-        raise FloorFitError(
-            f"best floor plane has {int(counts[best])} inliers (need {config.min_inliers})"
-        )
-    best = _k.floor_lowest(n, off, counts, best, vp, _COS_2_DEG)
-    seeds = _k.floor_seeds(n, off, np.argsort(cost), best, 3, _COS_HALF_DEG, 0.01)
+    """:func:`_fit_floor` after its draw, in one compiled call (``_kernels.floor_fit_samples``,
+    which :func:`estimate_floor`'s fit of a depth image ends with too)."""
     order_r, pts_r, rng_r, thr_r = by_range
-    # Seeds whose first fits agree are merged inside (``_distinct_seeds``' rule).
-    normal, offset, mask, c0, c2, _ = _k.floor_refine_pick(
-        pts_r, rng_r, thr_r, n, off, seeds, up, vp, _COS_2_DEG, order_r, _COS_SAME_FIT, _H_SAME_FIT
+    status, normal, offset, mask, c0, c2, _, _, best_count, _ = _k.floor_fit_samples(
+        np.ascontiguousarray(pts, dtype=np.float64),
+        np.ascontiguousarray(thresh, dtype=np.float64),
+        order_r,
+        pts_r,
+        rng_r,
+        thr_r,
+        idx,
+        *_fit_constants(viewpoint, up_prior, config),
     )
+    _raise_fit_error(int(status), int(best_count), config)
     return normal, float(offset), mask, FloorNoise(float(c0), float(c2))
+
+
+def _fit_constants(viewpoint: F64, up_prior: F64, config: FloorConfig) -> tuple:
+    """The arguments ``_kernels.floor_fit_samples`` takes after the samples and triples."""
+    return (
+        np.asarray(viewpoint, dtype=np.float64),
+        np.asarray(up_prior, dtype=np.float64),
+        float(np.cos(np.radians(config.max_tilt_deg))),
+        int(config.min_inliers),
+        _COS_2_DEG,
+        _COS_HALF_DEG,
+        _COS_SAME_FIT,
+        _H_SAME_FIT,
+    )
+
+
+def _raise_fit_error(status: int, value: int, config: FloorConfig) -> None:
+    """The :class:`FloorFitError` of a compiled fit's status (none for 0); ``value``: the
+    sample count (status 3) or the best hypothesis' inliers (2)."""
+    if status == 3:
+        raise FloorFitError(f"only {value} points to fit the floor on (need {config.min_inliers})")
+    if status == 1:
+        raise FloorFitError("no near-horizontal plane among the floor hypotheses")
+    if status == 2:
+        raise FloorFitError(f"best floor plane has {value} inliers (need {config.min_inliers})")
 
 
 def _distinct_seeds(
@@ -626,34 +644,21 @@ def _fit_image_floor(frame: PreparedFrame, config: FloorConfig) -> tuple[FloorEs
     from the generator's state words (the same values: a dozen calls, the numpy steps and the
     generator between them cost 0.2-0.3 ms a frame, on the caches a frame leaves)."""
     assert frame.depth is not None
-    status, normal, offset, c0, c2, count, rms, n_or_best = _k.floor_fit_image(
+    vp, up, *constants = _fit_constants(frame.viewpoint, frame.up_prior, config)
+    status, normal, offset, _, c0, c2, count, rms, value, _ = _k.floor_fit_image(
         frame.depth,
         *frame.slopes(),
         *_lattice_of(frame, config),
         int(config.sample_points),
         int(config.iterations),
         fresh_words(config.seed, "floor"),
-        np.asarray(frame.viewpoint, dtype=np.float64),
+        vp,
         float(config.inlier_m),
         float(config.inlier_quadratic),
-        np.asarray(frame.up_prior, dtype=np.float64),
-        float(np.cos(np.radians(config.max_tilt_deg))),
-        int(config.min_inliers),
-        _COS_2_DEG,
-        _COS_HALF_DEG,
-        _COS_SAME_FIT,
-        _H_SAME_FIT,
+        up,
+        *constants,
     )
-    if status == 3:
-        raise FloorFitError(
-            f"only {int(n_or_best)} points to fit the floor on (need {config.min_inliers})"
-        )
-    if status == 1:
-        raise FloorFitError("no near-horizontal plane among the floor hypotheses")
-    if status == 2:
-        raise FloorFitError(
-            f"best floor plane has {int(n_or_best)} inliers (need {config.min_inliers})"
-        )
+    _raise_fit_error(int(status), int(value), config)
     fl = _describe(normal, float(offset), "fitted", int(count), float(rms))
     fl.camera_height_m = float(normal @ frame.viewpoint + offset)
     return fl, FloorNoise(float(c0), float(c2))

@@ -26,7 +26,9 @@ __all__ = [
     "PlaneRefit",
     "column_cores",
     "column_mask",
+    "edge_window",
     "fit_lateral_offset",
+    "lateral_band",
     "measure_outer_edges",
     "refit_plane",
 ]
@@ -174,6 +176,27 @@ def _shifts(search_m: float) -> F64:
     return out
 
 
+def lateral_band(tmpl: FaceTemplate) -> tuple[float, float]:
+    """The heights (h0, h1) of the pocket band whose profile :func:`fit_lateral_offset` fits:
+    the band less a centimetre each side, above 3 cm (the whole band where that leaves none)."""
+    band_lo, band_hi = tmpl.pocket_band
+    h0 = max(band_lo + 0.01, 0.03)
+    h1 = band_hi - 0.01
+    if h1 <= h0:
+        h0, h1 = band_lo, band_hi
+    return h0, h1
+
+
+def edge_window(tmpl: FaceTemplate, tol: float) -> tuple[float, float, float, int]:
+    """:func:`measure_outer_edges`' band (h0, h1), its window's half width about each nominal
+    edge (the width gate's tolerance and 4 cm) and the window's fine bins."""
+    band_lo, band_hi = tmpl.pocket_band
+    h0 = max(band_lo + 0.01, 0.03)
+    h1 = max(h0 + 0.01, band_hi - 0.01)
+    win = tol + 0.04
+    return h0, h1, win, int(np.ceil(2 * win / FINE_BIN))
+
+
 def fit_lateral_offset(
     ev: Evidence,
     solid: NDArray,
@@ -186,11 +209,7 @@ def fit_lateral_offset(
 
     Returns (offset to add to s_center, residual rms of the profile fit, samples used).
     """
-    band_lo, band_hi = tmpl.pocket_band
-    h0 = max(band_lo + 0.01, 0.03)
-    h1 = band_hi - 0.01
-    if h1 <= h0:
-        h0, h1 = band_lo, band_hi
+    h0, h1 = lateral_band(tmpl)
     cols = tmpl.columns
     if len(cols) < 2:
         return 0.0, float("nan"), 0
@@ -264,16 +283,12 @@ def measure_outer_edges(
     tol: float,
 ) -> EdgeFit:
     """Outer face edges from a step fit, where the outside is seen through."""
-    band_lo, band_hi = tmpl.pocket_band
-    h0 = max(band_lo + 0.01, 0.03)
-    h1 = max(h0 + 0.01, band_hi - 0.01)
-    win = tol + 0.04
+    h0, h1, win, nbin = edge_window(tmpl, tol)
     out: list[float | None] = []
     compiled = _k.HAVE_NUMBA and ev.s.dtype == np.float32 and ev.h.dtype == np.float32
     for side in (-1, 1):
         e0 = s_center + side * tmpl.width / 2
         s_lo = e0 - win
-        nbin = int(np.ceil(2 * win / FINE_BIN))
         if compiled:
             e = _k.outer_edge(
                 ev.s, ev.h, solid, through, float(s_lo), nbin, h0, h1, FINE_BIN, side < 0

@@ -766,6 +766,12 @@ _PART_ARRAYS: dict[int, tuple[FaceTemplate, F64, F64]] = {}
 _PREPARED: dict[int, FaceTemplate] = {}
 
 
+def _view_args(view: ViewSmear | None) -> F64:
+    """A view smear as the compiled part checks take it: (ds, dh, side, on)."""
+    v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
+    return np.array(v, np.float64)
+
+
 def _check_parts_compiled(
     grid: EvidenceGrid,
     tmpl: FaceTemplate,
@@ -776,7 +782,6 @@ def _check_parts_compiled(
     pockets, columns = _part_arrays(tmpl)
     S, B, K = grid.integrals
     band_lo, band_hi = tmpl.pocket_band
-    v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
     pv, cv, kind, i, value = _k.check_parts(
         S,
         B,
@@ -787,7 +792,7 @@ def _check_parts_compiled(
         columns,
         float(band_lo),
         float(band_hi),
-        np.array(v, np.float64),
+        _view_args(view),
         float(s_center),
         float(config.ignore_below_m),
         float(config.min_pocket_open),
@@ -1047,7 +1052,6 @@ def match_templates(
         # below lists them (template by template, each one's peaks in rank order) and judged,
         # in one compiled call.
         widths, pockets, p_start, columns, c_start, bands = _parts_table(templates)
-        v = (view.ds, view.dh, float(view.side), 1.0) if view is not None else (0.0, 0.0, 1.0, 0.0)
         found, nks, AG, COV, Is, Ib, Io, tix, offs, cand, *judged = _k.match_grid(
             np.ascontiguousarray(grid.solid, dtype=np.float64),
             np.ascontiguousarray(grid.through, dtype=np.float64),
@@ -1069,7 +1073,7 @@ def match_templates(
             columns,
             c_start,
             bands,
-            np.array(v, np.float64),
+            _view_args(view),
             float(config.ignore_below_m),
             float(config.min_pocket_open),
             float(config.min_column_solid),
