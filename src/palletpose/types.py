@@ -6,6 +6,7 @@ depth images and camera-frame clouds; transforms are named ``T_target_source``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,8 +78,9 @@ class CameraIntrinsics:
     def K(self) -> FloatArray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    @property
+    @functools.cached_property
     def is_distorted(self) -> bool:
+        # Cached (the fields are frozen): every candidate's evidence asks.
         return any(abs(c) > 0.0 for c in self.distortion)
 
     @property

@@ -69,6 +69,7 @@ __all__ = [
     "face_line_ransac",
     "face_planes",
     "face_planes_each",
+    "face_point_from_level",
     "face_roi",
     "face_shares",
     "face_thresholds",
@@ -96,6 +97,7 @@ __all__ = [
     "grid_integrals",
     "inlier_rms",
     "knn_mean_distances",
+    "lateral_of",
     "lateral_offset",
     "lateral_sse",
     "lattice_above",
@@ -132,6 +134,7 @@ __all__ = [
     "template_maps_of",
     "template_scores",
     "voxel_keys",
+    "voxel_mean_from_level",
     "voxel_reduce",
     "widest_band_gap",
     "widest_opening",
@@ -3858,6 +3861,45 @@ if HAVE_NUMBA:
         r = np.dot(p, rows)
         return r[0, 0], r[0, 1], r[0, 2]
 
+    @njit
+    def face_point_from_level(n0, n1, o0, o1, reference, s, h, rows, offset):  # pragma: no cover
+        """``point_from_level`` of ``template.FaceFrame.point(s, h)`` (a face with normal
+        (n0, n1), origin (o0, o1) and ``reference``; its sums in the same order)."""
+        q = np.empty(3)
+        q[0] = o0 + n1 * s
+        q[1] = o1 + -n0 * s
+        q[2] = reference + h
+        return point_from_level(q, rows, offset)
+
+    @njit
+    def voxel_mean_from_level(cent, rows, offset):  # pragma: no cover - compiled
+        """``point_from_level`` of the float32 mean of the voxels ``cent`` (numpy's
+        ``mean(axis=0)``, ``column_means32``)."""
+        m = column_means32(cent)
+        q = np.empty(3)
+        for d in range(3):
+            q[d] = np.float64(m[d])
+        return point_from_level(q, rows, offset)
+
+    @njit
+    def lateral_of(p, cols, offset, n, origin):  # pragma: no cover - compiled
+        """``detector.lf_s``: the input-frame point ``p`` (3,) in level coordinates
+        (``LevelFrame.to_level``: numpy's BLAS product by ``cols``, then the height offset),
+        and its lateral coordinate on the face with normal ``n`` and ``origin`` (numpy's dot
+        of the lateral axis (n1, -n0) with the offset from the origin)."""
+        q = np.empty((1, 3))
+        for d in range(3):
+            q[0, d] = p[d]
+        c = np.dot(q, cols)
+        c[0, 2] += offset
+        lat = np.empty(2)
+        lat[0] = n[1]
+        lat[1] = -n[0]
+        r = np.empty(2)
+        r[0] = c[0, 0] - origin[0]
+        r[1] = c[0, 1] - origin[1]
+        return np.dot(lat, r)
+
     @njit_inline
     def _cross3(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
         """``geometry.cross3`` of two 3-vectors given as floats (its products and order)."""
@@ -4686,4 +4728,5 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     lattice_above = fine_profile = floor_noise_about = None  # type: ignore[assignment]
     plane_span = fringe_share = body_share = inlier_rms = None  # type: ignore[assignment]
     point_from_level = cluster_verdicts = plane_members = None  # type: ignore[assignment]
+    face_point_from_level = voxel_mean_from_level = lateral_of = None  # type: ignore[assignment]
     floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

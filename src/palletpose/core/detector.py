@@ -153,14 +153,51 @@ class _Centre:
     """A candidate's centre in the input frame, computed when a rejection first needs it:
     most candidates are rejected without one (or detected) and it costs a transform each."""
 
-    def __init__(self, lf: LevelFrame, level_point: Callable[[], F64]) -> None:
+    def __init__(
+        self,
+        lf: LevelFrame,
+        level_point: Callable[[], F64],
+        compiled: Callable[[], tuple[float, float, float]] | None = None,
+    ) -> None:
         self._lf = lf
         self._level_point = level_point
+        # The same point in one compiled call where numba is (level point and transform).
+        self._compiled = compiled if _k.HAVE_NUMBA else None
         self._value: tuple[float, float, float] | None = None
+
+    @classmethod
+    def of_face(cls, lf: LevelFrame, face: FaceFrame, s: float, h: float) -> _Centre:
+        """The centre ``face.point(s, h)``."""
+
+        def compiled() -> tuple[float, float, float]:
+            n0, n1 = face.normal.tolist()
+            o0, o1 = face.origin_ab.tolist()
+            x, y, z = _k.face_point_from_level(
+                n0, n1, o0, o1, float(face.reference), float(s), float(h), lf.rows,
+                float(lf.offset),
+            )  # fmt: skip
+            return float(x), float(y), float(z)
+
+        return cls(lf, lambda: face.point(s, h), compiled)
+
+    @classmethod
+    def of_voxels(cls, lf: LevelFrame, cent: NDArray[np.float32]) -> _Centre:
+        """The centre of the voxels ``cent`` (their float32 mean)."""
+        compiled = None
+        if cent.dtype == np.float32 and cent.ndim == 2 and cent.shape[1] == 3:
+
+            def compiled() -> tuple[float, float, float]:
+                x, y, z = _k.voxel_mean_from_level(cent, lf.rows, float(lf.offset))
+                return float(x), float(y), float(z)
+
+        return cls(lf, lambda: _voxel_mean(cent), compiled)
 
     def __call__(self) -> tuple[float, float, float]:
         if self._value is None:
-            self._value = self._lf.point_from_level(self._level_point())
+            if self._compiled is not None:
+                self._value = self._compiled()
+            else:
+                self._value = self._lf.point_from_level(self._level_point())
         return self._value
 
 
@@ -291,7 +328,7 @@ class PalletDetector:
         for cl, (cent, refs, idx_keep, *_), (planes, notes) in zip(
             clusters, voxel_sets, fits, strict=True
         ):
-            center = _Centre(lf, lambda cent=cent: _voxel_mean(cent))
+            center = _Centre.of_voxels(lf, cent)
             for reason, value, thr in notes:
                 rejected.append(Rejection("face_ransac", reason, value, thr, cl.index, center()))
             in_cluster: list[Detection] = []
@@ -434,7 +471,7 @@ class PalletDetector:
         s_lo = s_min - 0.15
         s_hi = s_max + 0.15
         # Bound now: the face is polished below, and the centre is that of the RANSAC face.
-        center = _Centre(lf, lambda f=face: f.point(s_mid, 0.07))
+        center = _Centre.of_face(lf, face, s_mid, 0.07)
         if gap < _MIN_VOXEL_GAP_M:
             return [], [
                 Rejection(
@@ -1449,6 +1486,16 @@ def _widest_pocket_gap(s: NDArray, h: NDArray) -> float:
 
 def lf_s(d: Detection, face: FaceFrame, lf: LevelFrame) -> float:
     """Lateral coordinate of a detection's centre on ``face``."""
+    if _k.HAVE_NUMBA:  # one compiled call, the same products
+        return float(
+            _k.lateral_of(
+                np.asarray(d.face_center, dtype=np.float64),
+                lf.columns,
+                float(lf.offset),
+                np.asarray(face.normal, dtype=np.float64),
+                np.asarray(face.origin_ab, dtype=np.float64),
+            )
+        )
     c = lf.to_level(np.asarray(d.face_center, dtype=np.float64)[None])[0]
     return float(face.lateral @ (c[:2] - face.origin_ab))
 
@@ -1459,7 +1506,10 @@ def view_smear(
     """How far noise smears surfaces behind ``face`` into its plane, seen from the sensor."""
     # In Python floats: numpy's calls cost more than this arithmetic on 2- and 3-vectors.
     n0, n1 = face.normal.tolist()
-    c0, c1, c2 = face.point(s_mid, 0.06).tolist()
+    # face.point(s_mid, 0.06), its sums written out
+    o0, o1 = face.origin_ab.tolist()
+    s = float(s_mid)
+    c0, c1, c2 = o0 + n1 * s, o1 + -n0 * s, float(face.reference + 0.06)
     v0, v1, v2 = np.asarray(vp_level, dtype=np.float64).tolist()
     r0, r1, r2 = c0 - v0, c1 - v1, c2 - v2
     r_in = -(n0 * r0 + n1 * r1)  # along the face's inward normal

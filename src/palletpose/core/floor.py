@@ -11,6 +11,7 @@ and three), and reports why when that floor no longer holds, so that the caller 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,13 +75,17 @@ def floor_from_mount(T_base_input: F64) -> FloorEstimate:
 def _describe(normal: F64, offset: float, source: str, inliers: int, rms: float) -> FloorEstimate:
     # Pitch/roll of an optical camera relative to the floor: the angle of the floor normal from
     # the camera's -y axis about x (pitch, positive = looking down) and about z (roll).
-    n = normal / np.linalg.norm(normal)
+    if isinstance(normal, np.ndarray) and normal.dtype == np.float64 and normal.shape == (3,):
+        # np.linalg.norm's value (the square root of the same BLAS dot) without its checks
+        n = normal / math.sqrt(normal.dot(normal))
+    else:
+        n = normal / np.linalg.norm(normal)
     # signed_angle_about(-y, n, x) and (-y, n, z) written out: projected onto the plane of x
     # (z), n is (0, n1, n2) ((n0, n1, 0)), and the angle's sine and cosine terms are -n2 (n0)
     # and -n1, exactly (+ 0.0: the products with zero made a negative zero positive there).
+    # Both angles in one call: numpy's arctan2 gives each element what it gives it alone.
     n0, n1, n2 = float(n[0]), float(n[1]), float(n[2])
-    pitch = np.degrees(np.arctan2(-n2 + 0.0, -n1 + 0.0))
-    roll = np.degrees(np.arctan2(n0 + 0.0, -n1 + 0.0))
+    pitch, roll = np.degrees(np.arctan2((-n2 + 0.0, n0 + 0.0), (-n1 + 0.0, -n1 + 0.0))).tolist()
     return FloorEstimate(
         normal=n,
         offset=float(offset),
