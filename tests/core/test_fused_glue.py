@@ -44,19 +44,37 @@ def _plane_span_numpy(plane, cent, ref):
     return (origin, *(float(v) for v in span))
 
 
-def test_plane_span_as_numpy_computes_it(frames, monkeypatch):
-    real = det_mod._plane_span
-    calls = []
+def _frame_planes(frames, monkeypatch) -> tuple[int, list]:
+    """Detections on ``frames``, and every face plane the detector set up: (plane, its voxel
+    centroids, its reference)."""
+    real = det_mod._plane_sets
+    planes_seen = []
 
-    def both(plane, cent, ref):
-        got = real(plane, cent, ref)
-        assert cent.dtype == np.float32 and cent.flags.c_contiguous  # the fused call ran
-        calls.append(_same(got, _plane_span_numpy(plane, cent, ref)))
+    def keep(voxels, planes):
+        got = real(voxels, planes)
+        if got is not None:
+            pc_all, refs_q, _, fb_q = got
+            normals, offsets, flat, fb, _ = planes
+            for q in range(len(normals)):
+                plane = det_mod.FacePlane(
+                    normals[q].copy(), float(offsets[q]), flat[fb[q] : fb[q + 1]], 0.0
+                )
+                planes_seen.append((plane, pc_all[fb_q[q] : fb_q[q + 1]], refs_q[q]))
         return got
 
-    monkeypatch.setattr(det_mod, "_plane_span", both)
+    monkeypatch.setattr(det_mod, "_plane_sets", keep)
     det = PalletDetector()
     found = sum(len(det.detect(f.depth).detections) for f in frames)
+    return found, planes_seen
+
+
+def test_plane_span_as_numpy_computes_it(frames, monkeypatch):
+    found, planes = _frame_planes(frames, monkeypatch)
+    calls = []
+    for plane, cent, ref in planes:
+        got = det_mod._plane_span(plane, cent, ref)
+        assert cent.dtype == np.float32 and cent.flags.c_contiguous  # the compiled call ran
+        calls.append(_same(got, _plane_span_numpy(plane, cent, ref)))
     assert found >= 10 and len(calls) >= 40
     assert all(calls), f"{calls.count(False)} of {len(calls)} plane set-ups differ"
 
@@ -416,7 +434,7 @@ def test_face_voxels_each_as_each_cluster_alone(frames, monkeypatch):
     calls = []
 
     def both(vox, clusters, cfg, vp):
-        sets, packed = real(vox, clusters, cfg, vp)
+        sets, packed, voxels = real(vox, clusters, cfg, vp)
         want = [det_mod._face_voxels(vox, cl, cfg, vp) for cl in clusters]
         ok = len(sets) == len(want) and all(
             all(_same(a, b) for a, b in zip(got, w[:3], strict=True))
@@ -427,8 +445,13 @@ def test_face_voxels_each_as_each_cluster_alone(frames, monkeypatch):
             ok &= _same(face, np.concatenate([w[3] for w in want]))
             ok &= _same(rng, np.concatenate([w[4] for w in want]))
             ok &= kb.tolist() == np.cumsum([0] + [len(w[3]) for w in want]).tolist()
+            cent, refs, bounds, idx, kb2 = voxels
+            ok &= _same(cent, np.concatenate([w[0] for w in want]))
+            ok &= _same(refs, np.concatenate([w[1] for w in want]))
+            ok &= _same(idx, np.concatenate([w[2] for w in want])) and _same(kb2, kb)
+            ok &= bounds.tolist() == np.cumsum([0] + [len(w[0]) for w in want]).tolist()
         calls.append((ok, len(clusters)))
-        return sets, packed
+        return sets, packed, voxels
 
     monkeypatch.setattr(det_mod, "_face_voxels_each", both)
     det = PalletDetector()
@@ -598,3 +621,38 @@ def test_tracked_and_mounted_floor_samples_in_one_call_as_drawn(frames):
                 assert all(_same(a, b) for a, b in pairs)
             seen["too few" if want is None else "ranged"] += 1
     assert min(seen.values()) >= 2, seen
+
+
+def test_plane_sets_as_each_plane(frames, monkeypatch):
+    """Every plane's voxels, reference and span from the one call over all planes are those
+    of ``plane_members`` and ``_plane_span`` on that plane alone, bit for bit."""
+    real = det_mod._plane_sets
+    checked = []
+
+    def both(voxels, planes):
+        got = real(voxels, planes)
+        if got is None:
+            return got
+        pc_all, refs_q, spans_q, fb_q = got
+        cent, refs, bounds, idx, kb = voxels
+        normals, offsets, flat, fb, n_planes = planes
+        q = 0
+        for c, n in enumerate(n_planes.tolist()):
+            ce, re = cent[bounds[c] : bounds[c + 1]], refs[bounds[c] : bounds[c + 1]]
+            ik = idx[kb[c] : kb[c + 1]]
+            for _ in range(n):
+                inl = flat[fb[q] : fb[q + 1]]
+                _, pc, ref = _k.plane_members(ce, re, ik, inl)
+                plane = det_mod.FacePlane(normals[q].copy(), float(offsets[q]), inl, 0.0)
+                origin, *rest = det_mod._plane_span(plane, pc, float(ref))
+                ok = _same(pc_all[fb_q[q] : fb_q[q + 1]], pc) and refs_q[q] == float(ref)
+                ok &= spans_q[q] == [*origin.tolist(), *rest]
+                checked.append(ok)
+                q += 1
+        return got
+
+    monkeypatch.setattr(det_mod, "_plane_sets", both)
+    det = PalletDetector()
+    for f in frames:
+        det.detect(f.depth)
+    assert len(checked) >= 50 and all(checked)

@@ -116,6 +116,7 @@ __all__ = [
     "pcg_integers",
     "pixel_points",
     "plane_members",
+    "plane_sets",
     "plane_span",
     "point_from_level",
     "polish_face",
@@ -4094,6 +4095,44 @@ if HAVE_NUMBA:
         return members, pc, _median_scratch(refs[members])
 
     @njit
+    def plane_sets(
+        cent, refs, cb, idx, kb, normals, offsets, flat, fb, n_planes, lo, hi
+    ):  # pragma: no cover - compiled
+        """``plane_members`` and ``plane_span`` of every face plane of every candidate in one
+        call: candidate c's voxels ``cent[cb[c]:cb[c + 1]]`` (references ``refs[...]``) and
+        kept indices ``idx[kb[c]:kb[c + 1]]``; its ``n_planes[c]`` planes in order, plane q's
+        inliers ``flat[fb[q]:fb[q + 1]]``. Returns the members' centroids concatenated (as the
+        inliers), each plane's reference median (float64 of its value) and span (origin a,
+        b, least, greatest and median lateral coordinate, widest pocket-band gap; NaN for a
+        plane without inliers)."""
+        P = len(normals)
+        pc_all = np.empty((fb[P], cent.shape[1]), cent.dtype)
+        ref_out = np.full(P, np.nan)
+        spans = np.full((P, 6), np.nan)
+        q = 0
+        for c in range(len(n_planes)):
+            ce = cent[cb[c] : cb[c + 1]]
+            re = refs[cb[c] : cb[c + 1]]
+            ik = idx[kb[c] : kb[c + 1]]
+            for _ in range(n_planes[c]):
+                inl = flat[fb[q] : fb[q + 1]]
+                if len(inl) > 0:
+                    _, pc, ref = plane_members(ce, re, ik, inl)
+                    pc_all[fb[q] : fb[q + 1]] = pc
+                    ref_out[q] = ref
+                    origin, s_min, s_max, s_mid, gap = plane_span(
+                        pc, normals[q], offsets[q], np.float32(ref), lo, hi
+                    )
+                    spans[q, 0] = origin[0]
+                    spans[q, 1] = origin[1]
+                    spans[q, 2] = s_min
+                    spans[q, 3] = s_max
+                    spans[q, 4] = s_mid
+                    spans[q, 5] = gap
+                q += 1
+        return pc_all, ref_out, spans
+
+    @njit
     def lattice_pixels(depth, r0, step):  # pragma: no cover - compiled
         """Rows and columns of the valid pixels of the lattice ``depth[r0::step, ::step]``,
         in ``np.nonzero``'s (row-major) order."""
@@ -4729,4 +4768,5 @@ else:  # keep the names importable; callers check HAVE_NUMBA first
     plane_span = fringe_share = body_share = inlier_rms = None  # type: ignore[assignment]
     point_from_level = cluster_verdicts = plane_members = None  # type: ignore[assignment]
     face_point_from_level = voxel_mean_from_level = lateral_of = None  # type: ignore[assignment]
+    plane_sets = None  # type: ignore[assignment]
     floor_seeds = floor_scores = count_valid = floor_final_noise = None  # type: ignore[assignment]

@@ -313,18 +313,25 @@ class PalletDetector:
         detections: list[Detection] = []
         vp_ab32 = vp_level[:2].astype(np.float32)
         with timer.stage("outliers"):
-            voxel_sets, packed = _face_voxels_each(vox, clusters, cfg, vp_ab32)
+            voxel_sets, packed, voxels_packed = _face_voxels_each(vox, clusters, cfg, vp_ab32)
+        planes_packed: list = []
         with timer.stage("face_ransac"):
             # Every candidate's search in turn from the one generator (one compiled call,
             # drawing from its state words).
             if packed is not None:
                 words = fresh_words(cfg.face.seed, "face")
-                fits = fit_face_planes_packed(*packed, vp_level[:2], cfg.face, words)
+                fits = fit_face_planes_packed(
+                    *packed, vp_level[:2], cfg.face, words, arrays=planes_packed
+                )
             else:
                 fits = fit_face_planes_each(
                     [v[3] for v in voxel_sets], [v[4] for v in voxel_sets], vp_level[:2],
                     cfg.face, fresh_generator(cfg.face.seed, "face"),
                 )  # fmt: skip
+        # Every plane's voxels, reference and span in one compiled call (the values
+        # plane_members and _plane_span give it one by one).
+        sets = _plane_sets(voxels_packed, planes_packed)
+        q = -1  # the plane's index among all
         for cl, (cent, refs, idx_keep, *_), (planes, notes) in zip(
             clusters, voxel_sets, fits, strict=True
         ):
@@ -334,7 +341,16 @@ class PalletDetector:
             in_cluster: list[Detection] = []
             rejected_planes: list[FacePlane] = []  # examined here and not detected
             for plane in planes:
-                if _k.HAVE_NUMBA and len(plane.inliers) and cent.dtype == refs.dtype == np.float32:
+                q += 1
+                span = None
+                if sets is not None and sets[1][q] == sets[1][q]:  # (NaN: no inliers)
+                    pc_all, refs_q, spans_q, fb_q = sets
+                    plane_cent = pc_all[fb_q[q] : fb_q[q + 1]]
+                    ref = refs_q[q]
+                    span = spans_q[q]
+                elif (
+                    _k.HAVE_NUMBA and len(plane.inliers) and cent.dtype == refs.dtype == np.float32
+                ):
                     members, plane_cent, ref = _k.plane_members(cent, refs, idx_keep, plane.inliers)
                     ref = float(ref)
                 else:
@@ -377,8 +393,9 @@ class PalletDetector:
                         )
                         continue
                 dets, rejs = self._examine_plane(
-                    cache, lf, vp_level, plane, plane_cent, ref, cl.index, timer, prep.forward
-                )
+                    cache, lf, vp_level, plane, plane_cent, ref, cl.index, timer, prep.forward,
+                    span,
+                )  # fmt: skip
                 # Planes come strongest first; a weaker plane through the same face (a side,
                 # a slant across the blocks) must not replace the face it cuts.
                 for d in dets:
@@ -461,10 +478,15 @@ class PalletDetector:
         cluster: int,
         timer: _Timer,
         forward: F64,
+        span: list[float] | None = None,
     ) -> tuple[list[Detection], list[Rejection]]:
         cfg = self.config
         tc = cfg.template
-        origin, s_min, s_max, s_mid, gap = _plane_span(plane, inlier_cent, ref)
+        if span is None:
+            origin, s_min, s_max, s_mid, gap = _plane_span(plane, inlier_cent, ref)
+        else:  # (origin a, b, s_min, s_max, s_mid, gap), as _plane_span gives them
+            origin = np.array(span[:2])
+            s_min, s_max, s_mid, gap = span[2:]
         face = FaceFrame(plane.normal.astype(np.float64), float(plane.offset), origin, ref)
         # Evidence a little beyond the face's voxels (for its outer edges); templates may
         # hang out of that range, where the cells count as unobserved.
@@ -1033,15 +1055,16 @@ def _noise_fringe(
 
 def _face_voxels_each(
     vox: VoxelSet, clusters: list[Cluster], cfg: DetectorConfig, vp_ab32: NDArray[np.float32]
-) -> tuple[list[tuple], tuple[NDArray, NDArray, NDArray] | None]:
+) -> tuple[list[tuple], tuple[NDArray, NDArray, NDArray] | None, tuple | None]:
     """:func:`_face_voxels` of each cluster. Where numba is, in one compiled call: each
-    cluster's (centroids, references, kept indices), and the kept voxels' centroids and
-    ranges concatenated with their bounds (for ``fit_face_planes_packed``); else the full
-    tuples and None."""
+    cluster's (centroids, references, kept indices), the kept voxels' centroids and ranges
+    concatenated with their bounds (for ``fit_face_planes_packed``), and the clusters'
+    centroids, references and kept indices concatenated with their bounds (for
+    ``_kernels.plane_sets``); else the full tuples and None, None."""
     if not (_k.HAVE_NUMBA and vox.centroid.dtype == vox.reference.dtype == np.float32) or not (
         clusters
     ):
-        return [_face_voxels(vox, cl, cfg, vp_ab32) for cl in clusters], None
+        return [_face_voxels(vox, cl, cfg, vp_ab32) for cl in clusters], None, None
     # (Python's running sum: np.cumsum converting a short list costs several times it.)
     bounds = np.array([0, *itertools.accumulate(len(cl.voxels) for cl in clusters)], np.int64)
     cent, refs, idx, face, rng, kb = _k.face_voxels_each(
@@ -1062,7 +1085,27 @@ def _face_voxels_each(
         (cent[b[c] : b[c + 1]], refs[b[c] : b[c + 1]], idx[k[c] : k[c + 1]])
         for c in range(len(clusters))
     ]
-    return sets, (face, rng, kb)
+    return sets, (face, rng, kb), (cent, refs, bounds, idx, kb)
+
+
+def _plane_sets(
+    voxels_packed: tuple | None, planes_packed: list
+) -> tuple[NDArray[np.float32], list[float], list[list[float]], list[int]] | None:
+    """``_kernels.plane_sets`` of the packed clusters' voxels (``_face_voxels_each``) and
+    planes (``fit_face_planes_packed``'s arrays): the planes' voxel centroids concatenated,
+    and each plane's reference, span and bounds into them, as Python floats (NaN for a plane
+    without inliers); None where those are not packed."""
+    if voxels_packed is None or not planes_packed:
+        return None
+    cent, refs, bounds, idx, kb = voxels_packed
+    normals, offsets, flat, fb, n_planes = planes_packed
+    if cent.dtype != np.float32 or refs.dtype != np.float32 or not len(normals):
+        return None
+    pc_all, ref_q, spans = _k.plane_sets(
+        cent, refs, bounds, idx, kb, normals, offsets, flat, fb, n_planes,
+        np.float32(0.03), np.float32(0.09),
+    )  # fmt: skip
+    return pc_all, ref_q.tolist(), spans.tolist(), fb.tolist()
 
 
 def _face_voxels(

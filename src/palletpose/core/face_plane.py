@@ -208,11 +208,15 @@ def fit_face_planes_packed(
     config: FaceConfig,
     generator: np.random.Generator | NDArray[np.uint64],
     min_span_m: float = 0.2,
+    *,
+    arrays: list | None = None,
 ) -> list[tuple[list[FacePlane], list[tuple[str, float, float]]]]:
     """:func:`fit_face_planes_each` (compiled; numba needed) of candidates given concatenated:
     candidate i's levels and ranges are ``level_all[bounds[i]:bounds[i + 1]]`` and
     ``rng_all[...]``, float32. ``generator``: a PCG64 Generator, or its state words
-    (``seeding.fresh_words``), moved on by the draws either way."""
+    (``seeding.fresh_words``), moved on by the draws either way. ``arrays``: a list that
+    receives the planes packed, (normals, offsets, inliers concatenated, their bounds, planes
+    per candidate), for compiled steps over all of them."""
     min_len = min(0.1, 0.5 * min_span_m)
     gen = generator if isinstance(generator, np.random.Generator) else None
     words = generator_words(gen) if gen is not None else generator
@@ -235,6 +239,8 @@ def fit_face_planes_packed(
     )
     if gen is not None:
         set_generator_words(gen, words)
+    if arrays is not None:
+        arrays.extend((normals, offsets, flat, fb, n_planes))
     thresholds = _note_thresholds(config, min_span_m)
     fb_l = fb.tolist()
     offsets_l, angles_l = offsets.tolist(), angles.tolist()
