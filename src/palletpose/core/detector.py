@@ -863,10 +863,7 @@ class PalletDetector:
                 "column_support": support,
                 # The face's blocks/stringers as lateral intervals in the pallet frame (y, m),
                 # so that consumers can check a detection against depth without the catalogue.
-                "columns": [[round(a, 4), round(b, 4)] for a, b in tmpl.columns],
-                "pocket_band": [round(tmpl.pocket_band[0], 4), round(tmpl.pocket_band[1], 4)],
-                "face_height_m": round(tmpl.height, 4),
-                "nominal_width_m": round(tmpl.width, 4),
+                **_template_diagnostics(tmpl),
                 "pocket_opening": opening,
                 "profile_samples": n_prof,
                 "face_view_angle_deg": plane.view_angle_deg,
@@ -1086,6 +1083,33 @@ def _face_voxels_each(
         for c in range(len(clusters))
     ]
     return sets, (face, rng, kb), (cent, refs, bounds, idx, kb)
+
+
+# A template's figures, rounded once (by id; the entry keeps its template alive).
+_TEMPLATE_FIGURES: dict[int, tuple[FaceTemplate, tuple]] = {}
+
+
+def _template_diagnostics(tmpl: FaceTemplate) -> dict:
+    """A detection's template figures: its columns (lateral intervals in the pallet frame),
+    pocket band, height and width, rounded to 0.1 mm; fresh lists every call."""
+    hit = _TEMPLATE_FIGURES.get(id(tmpl))
+    if hit is None or hit[0] is not tmpl:
+        if len(_TEMPLATE_FIGURES) > 4096:
+            _TEMPLATE_FIGURES.clear()
+        figures = (
+            tuple((round(a, 4), round(b, 4)) for a, b in tmpl.columns),
+            (round(tmpl.pocket_band[0], 4), round(tmpl.pocket_band[1], 4)),
+            round(tmpl.height, 4),
+            round(tmpl.width, 4),
+        )
+        hit = _TEMPLATE_FIGURES[id(tmpl)] = (tmpl, figures)
+    columns, band, height, width = hit[1]
+    return {
+        "columns": [[a, b] for a, b in columns],
+        "pocket_band": [band[0], band[1]],
+        "face_height_m": height,
+        "nominal_width_m": width,
+    }
 
 
 def _plane_sets(

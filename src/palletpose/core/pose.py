@@ -127,14 +127,13 @@ def refit_plane(
 
 
 def _yaw_change(face: FaceFrame, cur: FaceFrame) -> float:
-    return float(
-        np.degrees(
-            np.arctan2(
-                face.normal[0] * cur.normal[1] - face.normal[1] * cur.normal[0],
-                face.normal @ cur.normal,
-            )
-        )
-    )
+    a, b = face.normal, cur.normal
+    if a.dtype == b.dtype == np.float64:
+        # The cross term in Python floats (numpy's float64 products, without its scalars).
+        a0, a1 = a.tolist()
+        b0, b1 = b.tolist()
+        return float(np.degrees(np.arctan2(a0 * b1 - a1 * b0, a @ b)))
+    return float(np.degrees(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)))
 
 
 def _fine_profile(
