@@ -656,3 +656,57 @@ def test_plane_sets_as_each_plane(frames, monkeypatch):
     for f in frames:
         det.detect(f.depth)
     assert len(checked) >= 50 and all(checked)
+
+
+def _random_level_frame(rng) -> det_mod.LevelFrame:
+    up = rng.normal(size=3)
+    up /= np.linalg.norm(up)
+    f = rng.normal(size=3)
+    f -= up * (f @ up)
+    f /= np.linalg.norm(f)
+    return det_mod.LevelFrame(f, np.cross(up, f), up, float(rng.normal()))
+
+
+def test_rejection_centres_and_lateral_as_numpy_computes_them():
+    """A rejection's centre (a face point, or a candidate's voxel mean, in the input frame)
+    and a detection's lateral coordinate on a face (``lf_s``) from one compiled call each
+    are the numpy steps' values, bit for bit, on random frames, faces and voxel sets."""
+    from palletpose.core.template import FaceFrame
+
+    rng = np.random.default_rng(7)
+    for trial in range(2000):
+        lf = _random_level_frame(rng)
+        n = rng.normal(size=2)
+        n /= np.linalg.norm(n)
+        face = FaceFrame(n, float(rng.normal()), rng.normal(size=2) * 3, float(rng.normal() / 10))
+        s = float(rng.normal())
+        assert det_mod._Centre.of_face(lf, face, s, 0.07)() == lf.point_from_level(
+            face.point(s, 0.07)
+        ), trial
+        cent = (rng.normal(size=(int(rng.integers(1, 300)), 3)) * 2).astype(np.float32)
+        assert det_mod._Centre.of_voxels(lf, cent)() == lf.point_from_level(
+            det_mod._voxel_mean(cent)
+        ), trial
+        p = rng.normal(size=3) * 4
+        c = lf.to_level(p[None])[0]
+        want = float(face.lateral @ (c[:2] - face.origin_ab))
+        det = type("D", (), {"face_center": p})()
+        assert det_mod.lf_s(det, face, lf) == want, trial
+
+
+def test_floor_description_as_numpy_computes_it():
+    """The floor's unit normal, pitch and roll are those of np.linalg.norm and one numpy
+    arctan2 a value, bit for bit; a float32 normal takes numpy's own path."""
+    from palletpose.core.floor import _describe
+
+    rng = np.random.default_rng(3)
+    for trial in range(3000):
+        normal = rng.normal(size=3) * rng.uniform(0.5, 2.0)
+        fl = _describe(normal, 0.7, "fitted", 10, 0.01)
+        n = normal / np.linalg.norm(normal)
+        n0, n1, n2 = (float(x) for x in n)
+        assert np.array_equal(fl.normal, n), trial
+        assert fl.pitch_deg == float(np.degrees(np.arctan2(-n2 + 0.0, -n1 + 0.0))), trial
+        assert fl.roll_deg == float(np.degrees(np.arctan2(n0 + 0.0, -n1 + 0.0))), trial
+    fl32 = _describe(np.array([0.0, -2.0, 0.0], dtype=np.float32), 0.5, "fitted", 1, 0.0)
+    assert fl32.normal.tolist() == [0.0, -1.0, 0.0] and fl32.pitch_deg == 0.0

@@ -3846,9 +3846,18 @@ if HAVE_NUMBA:
             cols[i, 0] = f[i]
             cols[i, 1] = left[i]
             cols[i, 2] = up[i]
-        vp = np.dot(viewpoint.reshape((1, 3)), cols)[0]
-        vp[2] += offset
-        return f, left, up, vp
+        return f, left, up, _point_to_level(viewpoint, cols, offset)
+
+    @njit
+    def _point_to_level(p, cols, offset):  # pragma: no cover - compiled
+        """``LevelFrame.to_level`` of one float64 point ``p`` (3,): numpy's BLAS product of
+        a 1×3 by the axes as columns ``cols``, then the height ``offset``."""
+        q = np.empty((1, 3))
+        for d in range(3):
+            q[0, d] = p[d]
+        c = np.dot(q, cols)[0]
+        c[2] += offset
+        return c
 
     @njit
     def point_from_level(q, rows, offset):  # pragma: no cover - compiled
@@ -3888,17 +3897,13 @@ if HAVE_NUMBA:
         (``LevelFrame.to_level``: numpy's BLAS product by ``cols``, then the height offset),
         and its lateral coordinate on the face with normal ``n`` and ``origin`` (numpy's dot
         of the lateral axis (n1, -n0) with the offset from the origin)."""
-        q = np.empty((1, 3))
-        for d in range(3):
-            q[0, d] = p[d]
-        c = np.dot(q, cols)
-        c[0, 2] += offset
+        c = _point_to_level(p, cols, offset)
         lat = np.empty(2)
         lat[0] = n[1]
         lat[1] = -n[0]
         r = np.empty(2)
-        r[0] = c[0, 0] - origin[0]
-        r[1] = c[0, 1] - origin[1]
+        r[0] = c[0] - origin[0]
+        r[1] = c[1] - origin[1]
         return np.dot(lat, r)
 
     @njit_inline

@@ -331,6 +331,8 @@ class PalletDetector:
         # Every plane's voxels, reference and span in one compiled call (the values
         # plane_members and _plane_span give it one by one).
         sets = _plane_sets(voxels_packed, planes_packed)
+        if sets is not None:
+            pc_all, refs_q, spans_q, fb_q = sets
         q = -1  # the plane's index among all
         for cl, (cent, refs, idx_keep, *_), (planes, notes) in zip(
             clusters, voxel_sets, fits, strict=True
@@ -343,8 +345,7 @@ class PalletDetector:
             for plane in planes:
                 q += 1
                 span = None
-                if sets is not None and sets[1][q] == sets[1][q]:  # (NaN: no inliers)
-                    pc_all, refs_q, spans_q, fb_q = sets
+                if sets is not None and refs_q[q] == refs_q[q]:  # (NaN: no inliers)
                     plane_cent = pc_all[fb_q[q] : fb_q[q + 1]]
                     ref = refs_q[q]
                     span = spans_q[q]

@@ -25,10 +25,7 @@ def fresh_generator(seed: int, purpose: str) -> np.random.Generator:
     One generator is kept per thread, ``purpose`` and seed, and reset by each call: it is
     valid until the next call for the same purpose in the same thread (callers use it within
     one stage of one frame)."""
-    cache: dict[tuple[str, int], tuple[np.random.Generator, dict]] | None
-    cache = getattr(_local, "cache", None)
-    if cache is None:
-        cache = _local.cache = {}
+    cache: dict[tuple[str, int], tuple[np.random.Generator, dict]] = _thread_dict("cache")
     key = (purpose, int(seed))
     hit = cache.get(key)
     if hit is None:
@@ -37,6 +34,15 @@ def fresh_generator(seed: int, purpose: str) -> np.random.Generator:
     g, state = hit
     g.bit_generator.state = state
     return g
+
+
+def _thread_dict(name: str) -> dict:
+    """This thread's dict ``name`` (made on first use)."""
+    d = getattr(_local, name, None)
+    if d is None:
+        d = {}
+        setattr(_local, name, d)
+    return d
 
 
 _MASK64 = (1 << 64) - 1
@@ -72,9 +78,7 @@ def set_generator_words(generator: np.random.Generator, words: np.ndarray) -> No
 def fresh_words(seed: int, purpose: str) -> np.ndarray:
     """:func:`generator_words` of the state ``np.random.default_rng(seed)`` starts in: a new
     array (the compiled draws move it), from words kept per seed and ``purpose``."""
-    words = getattr(_local, "words", None)
-    if words is None:
-        words = _local.words = {}
+    words: dict[tuple[str, int], np.ndarray] = _thread_dict("words")
     key = (purpose, int(seed))
     hit = words.get(key)
     if hit is None:
