@@ -31,6 +31,7 @@ import gc
 import hashlib
 import importlib.util
 import json
+import math
 import os
 import pickle
 import platform
@@ -804,6 +805,10 @@ def _compare(o3d: dict, timings: dict) -> None:
 
 
 # ------------------------------------------------------------------------ targets
+def _finite_number(x: Any) -> bool:
+    return isinstance(x, int | float) and math.isfinite(x)
+
+
 def check_targets(report: dict) -> dict:
     """The issue's targets against a preset report: {name: {limit, value, ok}}. Empty for
     a scaled-down preset (the targets are for full-resolution frames)."""
@@ -819,7 +824,17 @@ def check_targets(report: dict) -> dict:
         }
     o3d = report.get("open3d") or {}
     if o3d.get("available"):
-        out[f"≥ {TARGET_SPEEDUP:g}× Open3D"] = {
+        # Two readings of "the same pipeline written with Open3D's operations" (matched
+        # variant): the pipeline completed with numpy for the stages Open3D has no
+        # operation for (evidence, template, pose: the like-for-like whole call), and
+        # Open3D's part alone against our whole call (the strictest).
+        if _finite_number(o3d.get("speedup_completed")):
+            out[f"≥ {TARGET_SPEEDUP:g}× Open3D completed"] = {
+                "limit": TARGET_SPEEDUP,
+                "value": o3d["speedup_completed"],
+                "ok": bool(o3d["speedup_completed"] >= TARGET_SPEEDUP),
+            }
+        out[f"≥ {TARGET_SPEEDUP:g}× Open3D part alone"] = {
             "limit": TARGET_SPEEDUP,
             "value": o3d["speedup"],
             "ok": bool(o3d["speedup"] >= TARGET_SPEEDUP),

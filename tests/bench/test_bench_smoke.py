@@ -243,3 +243,40 @@ def test_results_scored_frame_by_frame_match_the_kept_ones() -> None:
     kept = time_detector(PalletDetector(), fs.depth_frames, warmup=0)
     want = score_detections(fs.frames, kept.results)
     assert scorer.summary() == want and want["gt_scored"] >= 3
+
+
+def _target_report(median: float, p99: float, speedup: float, completed: float | None) -> dict:
+    o3d: dict = {"available": True, "speedup": speedup}
+    if completed is not None:
+        o3d["speedup_completed"] = completed
+    return {
+        "preset": "d435",
+        "scale": 1.0,
+        "timings_ms": {"wall": {"median": median, "p99": p99}},
+        "open3d": o3d,
+    }
+
+
+def test_check_targets_marks_both_open3d_readings() -> None:
+    from palletpose.bench import check_targets
+
+    t = check_targets(_target_report(3.7, 7.0, 5.04, 10.2))
+    assert {k: v["ok"] for k, v in t.items()} == {
+        "median ≤ 5 ms": True,
+        "p99 ≤ 10 ms": True,
+        "≥ 10× Open3D completed": True,
+        "≥ 10× Open3D part alone": False,
+    }
+    assert t["≥ 10× Open3D completed"]["value"] == 10.2
+    assert t["≥ 10× Open3D part alone"]["value"] == 5.04
+    # a slow call misses its limits; a reference without its numpy completion (or with a
+    # NaN one) gets only the strict reading
+    t = check_targets(_target_report(5.2, 10.5, 11.0, float("nan")))
+    assert {k: v["ok"] for k, v in t.items()} == {
+        "median ≤ 5 ms": False,
+        "p99 ≤ 10 ms": False,
+        "≥ 10× Open3D part alone": True,
+    }
+    assert "≥ 10× Open3D completed" not in check_targets(_target_report(3.7, 7.0, 5.0, None))
+    # the targets are for full-resolution frames only
+    assert check_targets({**_target_report(3.7, 7.0, 5.0, 9.0), "scale": 0.5}) == {}
