@@ -35,22 +35,14 @@ from typing import Any
 import numpy as np
 
 from palletpose import PalletDetector
-from palletpose.bench import FrameSet, prepare_frames
+from palletpose.bench import FrameSet, cached_frames
 
 __all__ = ["main", "records"]
 
 
 def _frames(preset: str, n: int, cache: Path | None) -> FrameSet:
-    path = None if cache is None else cache / f"{preset}_{n}.frames.pkl"
-    if path is not None and path.exists():
-        with path.open("rb") as f:
-            return pickle.load(f)
-    fs = prepare_frames(preset, n, seed=0)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("wb") as f:
-            pickle.dump(fs, f)
-    return fs
+    """The benchmark frames of ``preset`` (seed 0), kept under ``cache`` between runs."""
+    return cached_frames(None if cache is None else cache / f"{preset}_{n}.frames.pkl", preset, n)
 
 
 def records(fs: FrameSet) -> list[tuple[list[Any], list[str]]]:

@@ -12,38 +12,28 @@ report's medians do not: this is the table that shows where a whole-call ratio c
 from __future__ import annotations
 
 import argparse
-import pickle
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
 
 from palletpose import PalletDetector
-from palletpose.bench import STAGES, FrameSet, prepare_frames
+from palletpose.bench import STAGES, FrameSet, cached_frames, numpy_path
 from palletpose.core import _kernels
 
 __all__ = ["main", "stage_means"]
 
 
 def _frames(preset: str, n: int, cache: Path | None) -> FrameSet:
-    path = None if cache is None else cache / f"{preset}_{n}.frames.pkl"
-    if path is not None and path.exists():
-        with path.open("rb") as f:
-            return pickle.load(f)
-    fs = prepare_frames(preset, n, seed=0)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("wb") as f:
-            pickle.dump(fs, f)
-    return fs
+    """The benchmark frames of ``preset`` (seed 0), kept under ``cache`` between runs."""
+    return cached_frames(None if cache is None else cache / f"{preset}_{n}.frames.pkl", preset, n)
 
 
 def stage_means(fs: FrameSet, compiled: bool, warmup: int = 5) -> dict[str, float]:
     """Mean ms per frame of each stage, of the whole call (``wall``) and of the rest
-    (``untimed``), with the compiled kernels on or off."""
-    was = _kernels.HAVE_NUMBA
-    _kernels.HAVE_NUMBA = compiled and was
-    try:
+    (``untimed``), with the compiled kernels on (where numba is) or off."""
+    with nullcontext() if compiled else numpy_path():
         det = PalletDetector()
         for f in fs.frames[:warmup]:
             det.detect(f.depth)
@@ -60,8 +50,6 @@ def stage_means(fs: FrameSet, compiled: bool, warmup: int = 5) -> dict[str, floa
             per["wall"].append(wall)
             per["untimed"].append(wall - staged)
         return {k: float(np.mean(v)) for k, v in per.items()}
-    finally:
-        _kernels.HAVE_NUMBA = was
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -42,6 +42,7 @@ import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -68,6 +69,7 @@ __all__ = [
     "DetectionScorer",
     "FrameSet",
     "bench_scenario",
+    "cached_frames",
     "check_targets",
     "environment",
     "format_markdown",
@@ -76,6 +78,7 @@ __all__ = [
     "measure_python_peak",
     "measure_startup",
     "median_of_runs",
+    "numpy_path",
     "numpy_stage_times",
     "pin_cpu",
     "prepare_frames",
@@ -685,6 +688,20 @@ def load_open3d_reference(path: str | Path | None = None) -> tuple[ModuleType | 
     return module, ""
 
 
+@contextmanager
+def numpy_path() -> Iterator[None]:
+    """Within it the detector takes its pure-numpy path (the compiled kernels switched off:
+    every stage reads the switch at call time); the switch is restored on the way out."""
+    from palletpose.core import _kernels
+
+    was = _kernels.HAVE_NUMBA
+    _kernels.HAVE_NUMBA = False
+    try:
+        yield
+    finally:
+        _kernels.HAVE_NUMBA = was
+
+
 def numpy_stage_times(
     frames: Sequence[DepthFrame],
     config: DetectorConfig | None = None,
@@ -696,11 +713,7 @@ def numpy_stage_times(
     compiled kernels switched off for the call): what the stages Open3D has no operation
     for cost in a pipeline written with Open3D and numpy (:func:`run_open3d`'s
     ``completed`` figures)."""
-    from palletpose.core import _kernels
-
-    was = _kernels.HAVE_NUMBA
-    _kernels.HAVE_NUMBA = False  # read at call time by every stage
-    try:
+    with numpy_path():
         detector = PalletDetector(config or DetectorConfig())
         for f in frames[: max(0, warmup)]:
             detector.detect(f)
@@ -709,8 +722,6 @@ def numpy_stage_times(
             t = detector.detect(f).timings_ms
             out.append(float(sum(t.get(s, 0.0) for s in stages)))
         return out
-    finally:
-        _kernels.HAVE_NUMBA = was
 
 
 def run_open3d(
@@ -948,29 +959,33 @@ def environment() -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------ runs
-def _cached_frames(
+def cached_frames(
     cache: str | Path | None,
     preset: str,
     n: int,
-    seed: int,
+    seed: int = 0,
     *,
-    scale: float,
-    mount: bool,
+    scale: float = 1.0,
+    mount: bool = False,
     approach: int = 0,
-    progress: Progress | None,
+    progress: Progress | None = None,
 ) -> FrameSet:
+    """:func:`prepare_frames`, kept in the file ``cache`` between runs: read back when it
+    holds frames prepared with the same arguments, rendered (and written there) otherwise,
+    as when it holds anything else."""
     key = (preset, n, seed, scale, mount, approach)
     if cache is not None and Path(cache).is_file():
         with open(cache, "rb") as f:
-            stored_key, fs = pickle.load(f)
-        if stored_key == key:
+            stored = pickle.load(f)
+        if isinstance(stored, tuple) and len(stored) == 2 and stored[0] == key:
             _say(progress, f"{preset}: {n} prepared frames read from {cache}")
-            return fs
+            return stored[1]
     _say(progress, f"{preset}: rendering {n} frames (seed {seed}) before timing")
     fs = prepare_frames(
         preset, n, seed, scale=scale, mount=mount, approach=approach, progress=progress
     )
     if cache is not None:
+        Path(cache).parent.mkdir(parents=True, exist_ok=True)
         with open(cache, "wb") as f:
             pickle.dump((key, fs), f, protocol=pickle.HIGHEST_PROTOCOL)
     return fs
@@ -1003,7 +1018,7 @@ def run_preset(
     cfg = config or DetectorConfig()
     load_start = _loadavg()
     rss_before = rss_mb()
-    fs = _cached_frames(
+    fs = cached_frames(
         frames_cache,
         preset,
         frames,

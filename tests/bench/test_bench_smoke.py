@@ -280,3 +280,36 @@ def test_check_targets_marks_both_open3d_readings() -> None:
     assert "≥ 10× Open3D completed" not in check_targets(_target_report(3.7, 7.0, 5.0, None))
     # the targets are for full-resolution frames only
     assert check_targets({**_target_report(3.7, 7.0, 5.0, 9.0), "scale": 0.5}) == {}
+
+
+def test_cached_frames_reads_back_only_frames_prepared_alike(tmp_path: Path) -> None:
+    from palletpose.bench import cached_frames
+
+    path = tmp_path / "sub" / "tof.frames.pkl"
+    said: list[str] = []
+    first = cached_frames(path, "tof", 2, scale=0.25, progress=said.append)
+    assert path.is_file() and said[-1].startswith("tof: rendering 2 frames")
+    again = cached_frames(path, "tof", 2, scale=0.25, progress=said.append)
+    assert said[-1] == f"tof: 2 prepared frames read from {path}"
+    assert len(again.frames) == 2
+    for a, b in zip(first.frames, again.frames, strict=True):
+        np.testing.assert_array_equal(a.depth.depth, b.depth.depth)
+    # other arguments (another seed) or a file that holds something else: rendered afresh
+    other = cached_frames(path, "tof", 2, seed=1, scale=0.25, progress=said.append)
+    assert said[-1].startswith("tof: rendering 2 frames (seed 1)")
+    assert not np.array_equal(other.frames[0].depth.depth, first.frames[0].depth.depth)
+    path.write_bytes(__import__("pickle").dumps(first))
+    cached_frames(path, "tof", 2, scale=0.25, progress=said.append)
+    assert said[-1].startswith("tof: rendering 2 frames (seed 0)")
+
+
+def test_numpy_path_switches_the_kernels_off_and_restores_them() -> None:
+    from palletpose.bench import numpy_path
+    from palletpose.core import _kernels
+
+    was = _kernels.HAVE_NUMBA
+    with pytest.raises(RuntimeError, match="inside"):
+        with numpy_path():
+            assert _kernels.HAVE_NUMBA is False
+            raise RuntimeError("inside")
+    assert _kernels.HAVE_NUMBA is was
