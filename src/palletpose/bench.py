@@ -16,7 +16,9 @@ renders and noises *all* of them first, and then times only ``PalletDetector.det
 - the same frames through the Open3D reference pipeline (``benchmarks/open3d_reference.py``)
   when ``open3d`` is importable, and the ratio; the reference stops before the stages Open3D
   has no operation for, so it is also reported *completed* by their time in the detector's
-  numpy path (:func:`numpy_stage_times`), frame by frame: the whole-call like for like.
+  numpy path (:func:`numpy_stage_times`), frame by frame, and *whole*: completed with every
+  part of the pipeline it leaves out (those stages, the floor's refinement from its seeds,
+  the glue between stages; :func:`numpy_completion_times`), the whole call like for like.
 
 Single thread: BLAS and OpenMP read their thread counts when they load, so
 ``OPENBLAS_NUM_THREADS=1``, ``OMP_NUM_THREADS=1`` and ``MKL_NUM_THREADS=1`` must be in the
@@ -60,6 +62,7 @@ __all__ = [
     "DEFAULT_STREAM_SAMPLE",
     "FLAT_RSS_TOLERANCE_MB",
     "NO_NUMBA_ENV",
+    "OPEN3D_MISSING_PARTS",
     "OPEN3D_MISSING_STAGES",
     "PRESETS",
     "STAGES",
@@ -78,6 +81,7 @@ __all__ = [
     "measure_python_peak",
     "measure_startup",
     "median_of_runs",
+    "numpy_completion_times",
     "numpy_path",
     "numpy_stage_times",
     "pin_cpu",
@@ -110,6 +114,11 @@ STAGES = (
 COMMON_STAGES = STAGES[:7]
 # The stages with no Open3D operation: numpy's time for them completes the reference.
 OPEN3D_MISSING_STAGES = STAGES[7:]
+# Everything the pipeline does that the Open3D reference leaves out: those stages, the
+# floor's refinement from its RANSAC seeds (``segment_plane`` gives a plane and no noise
+# model; the band needs both) and the glue between the stages (rejection records, the
+# planes' members and spans, suppression, the result), all in numpy: the whole pipeline.
+OPEN3D_MISSING_PARTS = (*OPEN3D_MISSING_STAGES, "floor_refine", "glue")
 DEFAULT_FRAMES = 200
 DEFAULT_STREAM_SAMPLE = 500
 # RSS may move by allocator noise (arenas, page reuse); a leak of even 1 KB per call shows
@@ -724,6 +733,59 @@ def numpy_stage_times(
         return out
 
 
+@contextmanager
+def _timed_calls(module: ModuleType, name: str, spans_ms: list[float]) -> Iterator[None]:
+    """Within it each call of ``module.name`` (looked up at call time by its callers) adds
+    its duration to ``spans_ms``; the function is put back on the way out."""
+    fn = getattr(module, name)
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            spans_ms.append(1000.0 * (time.perf_counter() - t))
+
+    setattr(module, name, timed)
+    try:
+        yield
+    finally:
+        setattr(module, name, fn)
+
+
+def numpy_completion_times(
+    frames: Sequence[DepthFrame],
+    config: DetectorConfig | None = None,
+    *,
+    warmup: int = 3,
+) -> dict[str, list[float]]:
+    """Per frame and per part of :data:`OPEN3D_MISSING_PARTS`, its time (ms) in the
+    detector's pure-numpy path: each stage Open3D has no operation for (its timer), the
+    floor's refinement from its seeds (``floor._floor_from_seeds``, inside the floor
+    stage) and the glue (the whole call less every stage timer). Added to the Open3D
+    reference's time, frame by frame, they give the whole pipeline written with Open3D's
+    operations and numpy (:func:`run_open3d`'s ``completed_whole``)."""
+    from palletpose.core import floor
+
+    spans: list[float] = []
+    out: dict[str, list[float]] = {k: [] for k in OPEN3D_MISSING_PARTS}
+    with numpy_path(), _timed_calls(floor, "_floor_from_seeds", spans):
+        detector = PalletDetector(config or DetectorConfig())
+        for f in frames[: max(0, warmup)]:
+            detector.detect(f)
+        for f in frames:
+            spans.clear()
+            t = time.perf_counter()
+            r = detector.detect(f)
+            wall = 1000.0 * (time.perf_counter() - t)
+            tm = r.timings_ms
+            for s in OPEN3D_MISSING_STAGES:
+                out[s].append(float(tm.get(s, 0.0)))
+            out["floor_refine"].append(float(sum(spans)))
+            out["glue"].append(max(0.0, wall - float(sum(tm.get(s, 0.0) for s in STAGES))))
+    return out
+
+
 def run_open3d(
     frames: FrameSet,
     config: DetectorConfig | None = None,
@@ -733,6 +795,7 @@ def run_open3d(
     reference: str | Path | None = None,
     extra_ms: Sequence[float] | None = None,
     complete: bool = False,
+    extra_parts: dict[str, Sequence[float]] | None = None,
 ) -> dict:
     """Time the Open3D reference on the same frames, per variant (``matched``: the
     detector's stride and floor sample; ``plain``: full resolution). ``available: False``
@@ -741,14 +804,37 @@ def run_open3d(
     ``extra_ms`` (one value per frame, :func:`numpy_stage_times`): the reference stops
     before the stages Open3D has no operation for; each variant's ``completed`` wall times
     add those stages' numpy times frame by frame: the whole pipeline written with Open3D's
-    operations and numpy. ``complete``: measure ``extra_ms`` here (when not given), once the
-    reference is known to run."""
+    operations and numpy. ``extra_parts`` (:func:`numpy_completion_times`, one value per
+    frame and part): the ``completed_whole`` wall times add all of them, the missing stages,
+    the floor's refinement and the glue: the same pipeline, like for like (``extra_ms``,
+    when not given, is their missing stages' sum). ``complete``: measure ``extra_parts``
+    here (when neither is given), once the reference is known to run."""
     module, why = load_open3d_reference(reference)
     if module is None:
         return {"available": False, "reason": why}
     cfg = config or DetectorConfig()
-    if complete and extra_ms is None:
-        extra_ms = numpy_stage_times(frames.depth_frames, cfg)
+    if complete and extra_ms is None and extra_parts is None:
+        extra_parts = numpy_completion_times(frames.depth_frames, cfg)
+    whole_ms: list[float] | None = None
+    if extra_parts is not None:
+        missing = [k for k in OPEN3D_MISSING_PARTS if k not in extra_parts]
+        if missing:
+            raise ValueError(f"run_open3d: extra_parts lacks {', '.join(missing)}")
+        n_frames = len(frames.depth_frames)
+        for k in OPEN3D_MISSING_PARTS:
+            if len(extra_parts[k]) != n_frames:
+                raise ValueError(
+                    f"run_open3d: extra_parts[{k!r}] has {len(extra_parts[k])} values for"
+                    f" {n_frames} frames"
+                )
+        whole_ms = [
+            float(sum(v)) for v in zip(*(extra_parts[k] for k in OPEN3D_MISSING_PARTS), strict=True)
+        ]
+        if extra_ms is None:
+            extra_ms = [
+                float(sum(v))
+                for v in zip(*(extra_parts[k] for k in OPEN3D_MISSING_STAGES), strict=True)
+            ]
     makers = {
         "matched": module.ReferenceParams.from_detector_config,
         "plain": module.ReferenceParams.plain,
@@ -792,6 +878,13 @@ def run_open3d(
                 "added_ms": stats(list(extra_ms)),
                 "wall": stats([w + x for w, x in zip(wall, extra_ms, strict=True)]),
             }
+        if whole_ms is not None and extra_parts is not None:
+            out["variants"][variant]["completed_whole"] = {
+                "parts_added": list(OPEN3D_MISSING_PARTS),
+                "added_ms": stats(whole_ms),
+                "parts_ms": {k: stats(list(extra_parts[k])) for k in OPEN3D_MISSING_PARTS},
+                "wall": stats([w + x for w, x in zip(wall, whole_ms, strict=True)]),
+            }
     return out
 
 
@@ -808,9 +901,12 @@ def _compare(o3d: dict, timings: dict) -> None:
         if "completed" in v:
             full = v["completed"]["wall"]["median"]
             v["speedup_completed"] = round(full / pp, 3) if pp > 0 else float("nan")
+        if "completed_whole" in v:
+            full = v["completed_whole"]["wall"]["median"]
+            v["speedup_whole"] = round(full / pp, 3) if pp > 0 else float("nan")
     head = o3d["variants"].get("matched") or next(iter(o3d["variants"].values()))
     o3d["timings_ms"] = head["timings_ms"]
-    for k in ("ratio", "speedup", "speedup_common_stages", "speedup_completed"):
+    for k in ("ratio", "speedup", "speedup_common_stages", "speedup_completed", "speedup_whole"):
         if k in head:
             o3d[k] = head[k]
 
@@ -835,10 +931,17 @@ def check_targets(report: dict) -> dict:
         }
     o3d = report.get("open3d") or {}
     if o3d.get("available"):
-        # Two readings of "the same pipeline written with Open3D's operations" (matched
-        # variant): the pipeline completed with numpy for the stages Open3D has no
-        # operation for (evidence, template, pose: the like-for-like whole call), and
-        # Open3D's part alone against our whole call (the strictest).
+        # Three readings of "the same pipeline written with Open3D's operations" (matched
+        # variant): the whole pipeline, Open3D's part completed in numpy with everything
+        # else the pipeline does (the missing stages, the floor's refinement, the glue:
+        # like for like); completed with the missing stages only (the reading of earlier
+        # rounds, which leaves the rest out); Open3D's part alone (the strictest).
+        if _finite_number(o3d.get("speedup_whole")):
+            out[f"≥ {TARGET_SPEEDUP:g}× Open3D whole pipeline"] = {
+                "limit": TARGET_SPEEDUP,
+                "value": o3d["speedup_whole"],
+                "ok": bool(o3d["speedup_whole"] >= TARGET_SPEEDUP),
+            }
         if _finite_number(o3d.get("speedup_completed")):
             out[f"≥ {TARGET_SPEEDUP:g}× Open3D completed"] = {
                 "limit": TARGET_SPEEDUP,
@@ -1091,8 +1194,8 @@ def run_preset(
     if open3d:
         _say(
             progress,
-            f"{preset}: Open3D reference on the same {len(dfs)} frames, and the stages it"
-            " lacks in numpy",
+            f"{preset}: Open3D reference on the same {len(dfs)} frames, and the parts it"
+            " leaves out in numpy",
         )
         o3d = run_open3d(fs, cfg, variants=open3d_variants, complete=True)
         if o3d.get("available"):
@@ -1255,6 +1358,15 @@ def format_markdown(report: dict[str, Any]) -> str:
                     f"({', '.join(c['stages_added'])}: median {_f(c['added_ms']['median'])} ms"
                     f" a frame): {_f(c['wall']['median'])} ms, p99 {_f(c['wall']['p99'])}; "
                     f"speedup {_f(ov.get('speedup_completed'), 2)}× on the whole call."
+                )
+            if "completed_whole" in ov:
+                c = ov["completed_whole"]
+                parts = ", ".join(f"{k} {_f(v['median'], 2)}" for k, v in c["parts_ms"].items())
+                lines[-1] += (
+                    f" The whole pipeline (Open3D's part and, in numpy, every part it leaves "
+                    f"out; medians ms: {parts}): {_f(c['wall']['median'])} ms, p99 "
+                    f"{_f(c['wall']['p99'])}; speedup {_f(ov.get('speedup_whole'), 2)}× on the "
+                    f"whole call, like for like."
                 )
         m = r["memory"]
         lines += [

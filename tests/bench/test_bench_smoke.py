@@ -179,6 +179,29 @@ def test_numpy_stage_times_runs_the_numpy_path_and_restores_the_switch(monkeypat
     assert _kernels.HAVE_NUMBA == before
 
 
+def test_numpy_completion_times_part_by_part() -> None:
+    from palletpose.bench import OPEN3D_MISSING_PARTS, numpy_completion_times, numpy_stage_times
+    from palletpose.core import _kernels, floor
+
+    before = _kernels.HAVE_NUMBA
+    refine = floor._floor_from_seeds
+    fs = prepare_frames("tof", 2, seed=1, scale=0.5)
+    parts = numpy_completion_times(fs.depth_frames, warmup=0)
+    assert tuple(parts) == OPEN3D_MISSING_PARTS == (
+        "evidence", "template", "pose", "floor_refine", "glue",
+    )  # fmt: skip
+    assert all(len(v) == 2 and all(_finite(x) and x >= 0 for x in v) for v in parts.values())
+    # every frame fits its floor (simulated, floor in view): the refinement was timed
+    assert all(x > 0 for x in parts["floor_refine"]) and all(x > 0 for x in parts["glue"])
+    # the stages' own timers, as numpy_stage_times reads them (the same path, timed again)
+    stages = numpy_stage_times(fs.depth_frames, warmup=0)
+    assert all(x > 0 for x in stages)
+    assert floor._floor_from_seeds is refine and _kernels.HAVE_NUMBA == before
+    with pytest.raises(ValueError, match="frame: expected DepthFrame or PointCloudFrame"):
+        numpy_completion_times([object()], warmup=0)  # both switches restored after an error
+    assert floor._floor_from_seeds is refine and _kernels.HAVE_NUMBA == before
+
+
 _FAKE_REFERENCE = """
 from dataclasses import dataclass
 STAGES = ("points", "floor")
@@ -223,6 +246,45 @@ def test_open3d_reference_completed_by_the_numpy_stages(tmp_path: Path) -> None:
     own = run_open3d(fs, variants=("matched",), reference=fake, complete=True)
     added = own["variants"]["matched"]["completed"]["added_ms"]
     assert added["min"] >= 0 and added["max"] > 0
+    whole = own["variants"]["matched"]["completed_whole"]
+    assert whole["parts_added"] == ["evidence", "template", "pose", "floor_refine", "glue"]
+    assert whole["added_ms"]["min"] > added["min"]  # the refinement and the glue on top
+
+
+def test_open3d_reference_completed_with_every_part_it_leaves_out(tmp_path: Path) -> None:
+    from palletpose.bench import _compare
+
+    fake = tmp_path / "ref.py"
+    fake.write_text(_FAKE_REFERENCE)
+    fs = prepare_frames("tof", 3, scale=0.25)
+    parts = {
+        "evidence": [1.0, 2.0, 3.0],
+        "template": [1.0, 1.0, 1.0],
+        "pose": [0.0, 1.0, 0.0],
+        "floor_refine": [2.0, 2.0, 4.0],
+        "glue": [1.0, 0.5, 1.5],
+    }
+    out = run_open3d(fs, variants=("matched",), reference=fake, extra_parts=parts)
+    v = out["variants"]["matched"]
+    # the missing stages alone (2, 4, 4 ms) and every part (5, 6.5, 9.5 ms), frame by frame
+    assert v["completed"]["added_ms"]["median"] == 4.0
+    assert v["completed_whole"]["added_ms"]["median"] == 6.5
+    assert v["completed_whole"]["parts_ms"]["floor_refine"]["max"] == 4.0
+    assert v["completed_whole"]["wall"]["min"] >= 5.0
+    _compare(out, {"wall": {"median": 0.5}, "common_stages": {"median": 0.25}})
+    assert out["speedup_whole"] == round(v["completed_whole"]["wall"]["median"] / 0.5, 3)
+    assert out["speedup_whole"] > out["speedup_completed"] > out["speedup"]
+    with pytest.raises(ValueError, match=r"extra_parts\['glue'\] has 2 values for 3 frames"):
+        run_open3d(
+            fs, variants=("matched",), reference=fake, extra_parts={**parts, "glue": [1.0, 1.0]}
+        )
+    with pytest.raises(ValueError, match="extra_parts lacks floor_refine"):
+        run_open3d(
+            fs,
+            variants=("matched",),
+            reference=fake,
+            extra_parts={k: v for k, v in parts.items() if k != "floor_refine"},
+        )
 
 
 def test_results_scored_frame_by_frame_match_the_kept_ones() -> None:
@@ -245,10 +307,14 @@ def test_results_scored_frame_by_frame_match_the_kept_ones() -> None:
     assert scorer.summary() == want and want["gt_scored"] >= 3
 
 
-def _target_report(median: float, p99: float, speedup: float, completed: float | None) -> dict:
+def _target_report(
+    median: float, p99: float, speedup: float, completed: float | None, whole: float | None = None
+) -> dict:
     o3d: dict = {"available": True, "speedup": speedup}
     if completed is not None:
         o3d["speedup_completed"] = completed
+    if whole is not None:
+        o3d["speedup_whole"] = whole
     return {
         "preset": "d435",
         "scale": 1.0,
@@ -257,9 +323,18 @@ def _target_report(median: float, p99: float, speedup: float, completed: float |
     }
 
 
-def test_check_targets_marks_both_open3d_readings() -> None:
+def test_check_targets_marks_every_open3d_reading() -> None:
     from palletpose.bench import check_targets
 
+    t = check_targets(_target_report(3.7, 7.0, 5.04, 9.1, 10.3))
+    assert {k: v["ok"] for k, v in t.items()} == {
+        "median ≤ 5 ms": True,
+        "p99 ≤ 10 ms": True,
+        "≥ 10× Open3D whole pipeline": True,
+        "≥ 10× Open3D completed": False,
+        "≥ 10× Open3D part alone": False,
+    }
+    assert t["≥ 10× Open3D whole pipeline"]["value"] == 10.3
     t = check_targets(_target_report(3.7, 7.0, 5.04, 10.2))
     assert {k: v["ok"] for k, v in t.items()} == {
         "median ≤ 5 ms": True,

@@ -227,7 +227,7 @@ def _print_report(console: Any, report: dict[str, Any]) -> None:
         "O3D matched",
         "O3D plain",
         "speedup m / p",
-        "common / completed",
+        "common / completed / whole",
         "peak Py MB",
         "max RSS MB",
     ):
@@ -253,7 +253,7 @@ def _print_report(console: Any, report: dict[str, Any]) -> None:
             " / ".join(_ms(v["speedup"]) + "×" if v else "–" for v in vs),
             " / ".join(
                 _ms(o[k]) + "×" if k in o else "–"
-                for k in ("speedup_common_stages", "speedup_completed")
+                for k in ("speedup_common_stages", "speedup_completed", "speedup_whole")
             ),
             _ms(r["memory"]["python_peak_mb_max"], 1),
             _ms(r["memory"]["max_rss_mb"], 0),

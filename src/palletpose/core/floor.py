@@ -291,7 +291,7 @@ def _fit_floor(
     n_pts = len(pts)
     if n_pts < max(3, config.min_inliers):
         raise FloorFitError(f"only {n_pts} points to fit the floor on (need {config.min_inliers})")
-    (rng_pts, thresh), by_range = ranged if ranged is not None else _ranged(pts, viewpoint, config)
+    (_, thresh), by_range = ranged if ranged is not None else _ranged(pts, viewpoint, config)
     K = config.iterations
     idx = rng.integers(0, n_pts, size=(K, 3))
     if _k.HAVE_NUMBA:
@@ -338,8 +338,24 @@ def _fit_floor(
             break
         if all(n[k] @ n[j] < _COS_HALF_DEG or abs(off[k] - off[j]) > 0.01 for j in seeds):
             seeds.append(k)
+    return _floor_from_seeds(n, off, seeds, by_range, up_prior, viewpoint)
+
+
+def _floor_from_seeds(
+    n: F64,
+    off: F64,
+    seeds: list[int],
+    by_range: tuple[NDArray, NDArray, NDArray, NDArray],
+    up_prior: F64,
+    viewpoint: F64,
+) -> tuple[F64, float, NDArray[np.bool_], FloorNoise]:
+    """:func:`_fit_floor` from its seeds on (hypotheses ``n``, ``off``; the samples in range
+    order, ``by_range``): each distinct seed refined, the refined planes scored by one noise
+    model, the winner and its noise. The part of the floor a RANSAC plane fit (Open3D's
+    ``segment_plane``) does not do; the benchmark times it on its own."""
     # Refinement works on the points in range order: no sort per iteration.
     order_r, pts_r, rng_r, thr_r = by_range
+    n_pts = len(order_r)
     seeds = _distinct_seeds(pts_r, thr_r, n, off, seeds, up_prior, viewpoint)
     refined = [_refine_floor(pts_r, rng_r, thr_r, n[k], float(off[k]), up_prior) for k in seeds]
     pts, rng_pts = pts_r, rng_r
