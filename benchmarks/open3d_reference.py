@@ -21,9 +21,13 @@ points: Open3D as one would first write it).
 
 It stops there: there is no template matching, evidence or pose refit in Open3D to compare
 with, so comparing its time with the detector's whole ``detect`` call *favours Open3D*.
-It produces no poses. ``palletpose bench`` also reports it *completed*: each frame's time
-plus that of the missing stages (evidence, template, pose) in the detector's own numpy path
-(``palletpose.bench.numpy_stage_times``), the whole pipeline as Open3D and numpy would run it.
+It produces no poses. ``palletpose bench`` also reports it *completed*, frame by frame, with
+the detector's own numpy path: with the missing stages (evidence, template, pose;
+``palletpose.bench.numpy_stage_times``), and *whole* with every part of the pipeline it
+leaves out (those stages, the floor's refinement from its RANSAC seeds, which
+``segment_plane`` does not do, and the glue between stages;
+``palletpose.bench.numpy_completion_times``): the whole pipeline as Open3D and numpy would
+run it, like for like.
 Open3D is an optional extra: ``pip install open3d-cpu`` (on Debian it
 needs ``apt-get install -y libusb-1.0-0``). Set ``OMP_NUM_THREADS=1`` before Open3D is
 imported; :class:`Open3DReference` also calls ``open3d.utility.set_max_threads(1)``.
