@@ -722,15 +722,10 @@ def numpy_stage_times(
     compiled kernels switched off for the call): what the stages Open3D has no operation
     for cost in a pipeline written with Open3D and numpy (:func:`run_open3d`'s
     ``completed`` figures)."""
-    with numpy_path():
-        detector = PalletDetector(config or DetectorConfig())
-        for f in frames[: max(0, warmup)]:
-            detector.detect(f)
-        out = []
-        for f in frames:
-            t = detector.detect(f).timings_ms
-            out.append(float(sum(t.get(s, 0.0) for s in stages)))
-        return out
+    return [
+        float(sum(timers.get(s, 0.0) for s in stages))
+        for timers, _, _ in _numpy_pass(frames, config, warmup)
+    ]
 
 
 @contextmanager
@@ -753,22 +748,17 @@ def _timed_calls(module: ModuleType, name: str, spans_ms: list[float]) -> Iterat
         setattr(module, name, fn)
 
 
-def numpy_completion_times(
-    frames: Sequence[DepthFrame],
-    config: DetectorConfig | None = None,
-    *,
-    warmup: int = 3,
-) -> dict[str, list[float]]:
-    """Per frame and per part of :data:`OPEN3D_MISSING_PARTS`, its time (ms) in the
-    detector's pure-numpy path: each stage Open3D has no operation for (its timer), the
-    floor's refinement from its seeds (``floor._floor_from_seeds``, inside the floor
-    stage) and the glue (the whole call less every stage timer). Added to the Open3D
-    reference's time, frame by frame, they give the whole pipeline written with Open3D's
-    operations and numpy (:func:`run_open3d`'s ``completed_whole``)."""
+def _numpy_pass(
+    frames: Sequence[DepthFrame], config: DetectorConfig | None, warmup: int
+) -> list[tuple[dict[str, float], float, float]]:
+    """Each frame through the detector's pure-numpy path, after ``warmup`` untimed ones:
+    its stage timers, the whole call's wall time and the floor's refinement from its seeds
+    (``floor._floor_from_seeds``, timed inside the floor stage), in ms. Both switches (the
+    kernels, the timed refinement) are restored on the way out, after an error too."""
     from palletpose.core import floor
 
     spans: list[float] = []
-    out: dict[str, list[float]] = {k: [] for k in OPEN3D_MISSING_PARTS}
+    out: list[tuple[dict[str, float], float, float]] = []
     with numpy_path(), _timed_calls(floor, "_floor_from_seeds", spans):
         detector = PalletDetector(config or DetectorConfig())
         for f in frames[: max(0, warmup)]:
@@ -778,11 +768,28 @@ def numpy_completion_times(
             t = time.perf_counter()
             r = detector.detect(f)
             wall = 1000.0 * (time.perf_counter() - t)
-            tm = r.timings_ms
-            for s in OPEN3D_MISSING_STAGES:
-                out[s].append(float(tm.get(s, 0.0)))
-            out["floor_refine"].append(float(sum(spans)))
-            out["glue"].append(max(0.0, wall - float(sum(tm.get(s, 0.0) for s in STAGES))))
+            out.append((r.timings_ms, wall, float(sum(spans))))
+    return out
+
+
+def numpy_completion_times(
+    frames: Sequence[DepthFrame],
+    config: DetectorConfig | None = None,
+    *,
+    warmup: int = 3,
+) -> dict[str, list[float]]:
+    """Per frame and per part of :data:`OPEN3D_MISSING_PARTS`, its time (ms) in the
+    detector's pure-numpy path: each stage Open3D has no operation for (its timer), the
+    floor's refinement from its seeds (inside the floor stage) and the glue (the whole call
+    less every stage timer). Added to the Open3D reference's time, frame by frame, they
+    give the whole pipeline written with Open3D's operations and numpy (:func:`run_open3d`'s
+    ``completed_whole``)."""
+    out: dict[str, list[float]] = {k: [] for k in OPEN3D_MISSING_PARTS}
+    for timers, wall, refine in _numpy_pass(frames, config, warmup):
+        for s in OPEN3D_MISSING_STAGES:
+            out[s].append(float(timers.get(s, 0.0)))
+        out["floor_refine"].append(refine)
+        out["glue"].append(max(0.0, wall - float(sum(timers.get(s, 0.0) for s in STAGES))))
     return out
 
 

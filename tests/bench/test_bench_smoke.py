@@ -163,8 +163,9 @@ def test_cli_smoke(tmp_path: Path) -> None:
 def test_numpy_stage_times_runs_the_numpy_path_and_restores_the_switch(monkeypatch) -> None:
     import palletpose.core.template as template
     from palletpose.bench import numpy_stage_times
-    from palletpose.core import _kernels
+    from palletpose.core import _kernels, floor
 
+    refine = floor._floor_from_seeds  # the pass times it by wrapping it for its duration
     calls = []
     integral = template._integral  # the template stage's numpy path only
     monkeypatch.setattr(template, "_integral", lambda M: calls.append(1) or integral(M))
@@ -173,10 +174,10 @@ def test_numpy_stage_times_runs_the_numpy_path_and_restores_the_switch(monkeypat
     times = numpy_stage_times(fs.depth_frames, warmup=0)
     assert len(times) == 2 and all(_finite(t) and t > 0 for t in times)
     assert calls, "the template stage did not take its numpy path"
-    assert _kernels.HAVE_NUMBA == before
+    assert _kernels.HAVE_NUMBA == before and floor._floor_from_seeds is refine
     with pytest.raises(ValueError, match="frame: expected DepthFrame or PointCloudFrame"):
-        numpy_stage_times([object()], warmup=0)  # not a frame: the switch is still restored
-    assert _kernels.HAVE_NUMBA == before
+        numpy_stage_times([object()], warmup=0)  # not a frame: the switches are still restored
+    assert _kernels.HAVE_NUMBA == before and floor._floor_from_seeds is refine
 
 
 def test_numpy_completion_times_part_by_part() -> None:
